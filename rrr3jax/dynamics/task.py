@@ -1,0 +1,76 @@
+"""The fast full-model formulation: the pose `X` as the only coordinates.
+
+`M_X(X) Xddot + b_X(X, Xdot) = J^T tau` (see `reduced`), each evaluation
+rebuilding the chains by inverse kinematics in the configured working modes.
+Exact for regular motion; it cannot pass a type I singularity (the chain's
+rates blow up and its working mode would have to change), so it reports the
+distance to one and its `status` turns `TYPE_I_SINGULAR` below `type_i_threshold`
+(and `NOT_ASSEMBLED` where inverse kinematics fails).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+from rrr3jax.dynamics import bodies, reduced
+from rrr3jax.dynamics.base import NOT_ASSEMBLED, OK, TYPE_I_SINGULAR, Diagnostics, Observation
+from rrr3jax.dynamics.health import configuration_diagnostics
+from rrr3jax.params import RobotParams
+from rrr3jax.phase import Phase
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class TaskModel:
+    """Full closed-chain dynamics in task-space coordinates `Phase(X, Xdot)`.
+
+    Attributes:
+      type_i_threshold: type I margin `min |sin(psi_i - theta_i)|` below which the
+        state is reported `TYPE_I_SINGULAR` (static).
+    """
+
+    type_i_threshold: float = dataclasses.field(default=1e-3, metadata=dict(static=True))
+
+    def initial_state(self, params: RobotParams, pose: Array, pose_rate: Array) -> Phase:
+        return Phase(jnp.asarray(pose), jnp.asarray(pose_rate))
+
+    def vector_field(self, params: RobotParams, state: Phase, tau: Array) -> Phase:
+        terms = reduced.assemble(params, state.position, state.velocity).terms
+        return Phase(state.velocity, reduced.pose_acceleration(terms, tau))
+
+    def observe(self, params: RobotParams, state: Phase) -> Observation:
+        a = reduced.assemble(params, state.position, state.velocity)
+        return Observation(a.q[:3], a.qdot[:3], state.position, state.velocity)
+
+    def energy(self, params: RobotParams, state: Phase) -> Array:
+        a = reduced.assemble(params, state.position, state.velocity)
+        return bodies.kinetic_energy(params, a.q, a.qdot) + bodies.potential_energy(params, a.q)
+
+    def project(self, params: RobotParams, state: Phase) -> Phase:
+        return state
+
+    def status(self, params: RobotParams, state: Phase) -> Array:
+        a = reduced.assemble(params, state.position, state.velocity)
+        margin = jnp.min(jnp.abs(jnp.sin(a.q[3:6] - a.q[:3])))
+        status = jnp.where(margin < self.type_i_threshold, TYPE_I_SINGULAR, OK)
+        return jnp.where(jnp.any(a.ik_status != 0), NOT_ASSEMBLED, status).astype(jnp.int32)
+
+    def diagnostics(self, params: RobotParams, state: Phase) -> Diagnostics:
+        a = reduced.assemble(params, state.position, state.velocity)
+        return configuration_diagnostics(params, a.q, self.status(params, state))
+
+    def inverse_dynamics(
+        self, params: RobotParams, observation: Observation, joint_acceleration: Array
+    ) -> Array:
+        terms = reduced.assemble(params, observation.pose, observation.pose_rate).terms
+        return reduced.torque_for_joint_acceleration(terms, joint_acceleration)
+
+    def inverse_dynamics_task(
+        self, params: RobotParams, observation: Observation, pose_acceleration: Array
+    ) -> Array:
+        terms = reduced.assemble(params, observation.pose, observation.pose_rate).terms
+        return reduced.torque_for_pose_acceleration(terms, pose_acceleration)

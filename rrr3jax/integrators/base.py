@@ -1,0 +1,135 @@
+"""The integrator signature, the name registry, and the shared leafwise update.
+
+An integrator is a pure, stateless function `step(vector_field, state, t, dt)`
+that advances a `Phase` by one fixed step. Each integrator module registers its
+step under a config name with `register`; `get` looks a name up.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
+
+import jax
+import jax.numpy as jnp
+from jax.typing import ArrayLike
+
+from rrr3jax.phase import Phase
+
+
+class VectorField(Protocol):
+    """The right-hand side of the first-order system `d(state)/dt = f(t, state)`."""
+
+    def __call__(self, t: ArrayLike, state: Phase) -> Phase:
+        """Rates of the state.
+
+        Args:
+          t: () time [s].
+          state: positions and velocities, leaves of any shape.
+
+        Returns:
+          `Phase(position rate, velocity rate)`, with the tree structure of `state`.
+        """
+        ...
+
+
+class Integrator(Protocol):
+    """A fixed-step integrator: one step of `d(state)/dt = vector_field(t, state)`."""
+
+    def __call__(
+        self, vector_field: VectorField, state: Phase, t: ArrayLike, dt: ArrayLike
+    ) -> Phase:
+        """Advance `state` from `t` to `t + dt`.
+
+        Args:
+          vector_field: `vector_field(t, state) -> Phase` of rates.
+          state: the state at `t`, leaves of any shape.
+          t: () time at the start of the step [s].
+          dt: () step size [s].
+
+        Returns:
+          The state at `t + dt`, with the structure and leaf dtypes of `state`.
+        """
+        ...
+
+
+_REGISTRY: dict[str, tuple[Integrator, int]] = {}
+
+
+def register(name: str, order: int) -> Callable[[Integrator], Integrator]:
+    """Decorator that registers an integrator under a config name.
+
+    Args:
+      name: the name `get` maps to the integrator.
+      order: its theoretical global order of accuracy.
+
+    Returns:
+      A decorator returning the integrator unchanged.
+    """
+
+    def decorate(step: Integrator) -> Integrator:
+        if name in _REGISTRY:
+            raise ValueError(f"integrator {name!r} is already registered")
+        _REGISTRY[name] = (step, order)
+        return step
+
+    return decorate
+
+
+def names() -> tuple[str, ...]:
+    """The registered integrator names, sorted."""
+    return tuple(sorted(_REGISTRY))
+
+
+def order(name: str) -> int:
+    """The theoretical global order of the integrator registered as `name`."""
+    return _entry(name)[1]
+
+
+def get(name: str) -> Integrator:
+    """The integrator registered as `name`.
+
+    Args:
+      name: a config name, one of `names()`.
+
+    Returns:
+      The integrator's step function.
+
+    Raises:
+      ValueError: if no integrator has that name; the message lists the valid ones.
+    """
+    return _entry(name)[0]
+
+
+def _entry(name: str) -> tuple[Integrator, int]:
+    try:
+        return _REGISTRY[name]
+    except (KeyError, TypeError):  # TypeError: an unhashable name
+        raise ValueError(
+            f"unknown integrator {name!r}: choose one of {', '.join(names())}"
+        ) from None
+
+
+def advance(tree: Any, dt: ArrayLike, rates: Sequence[Any], weights: Sequence[float]) -> Any:
+    """`tree + dt * sum_i weights[i] * rates[i]`, leaf by leaf.
+
+    Each result leaf keeps the dtype of the matching `tree` leaf (a float64 `dt`
+    or rate does not promote a float32 state), so the state's type is the same
+    from step to step, as `lax.scan` requires.
+
+    Args:
+      tree: a pytree of arrays, e.g. a `Phase` or its `velocity`.
+      dt: () step size [s].
+      rates: pytrees with the structure of `tree`.
+      weights: one Python float per rate.
+
+    Returns:
+      A pytree with the structure and leaf dtypes of `tree`.
+    """
+
+    def leaf(x: ArrayLike, *leaf_rates: ArrayLike) -> jax.Array:
+        increment = sum(w * r for w, r in zip(weights, leaf_rates, strict=True))
+        # result_type(x, float): keeps float32/float64, gives an integer leaf a float type.
+        return jnp.asarray(x + dt * increment, dtype=jnp.result_type(x, float))
+
+    return jax.tree_util.tree_map(leaf, tree, *rates)

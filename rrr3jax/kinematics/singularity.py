@@ -1,0 +1,85 @@
+"""Singularity measures of the 3RRR: determinants, conditioning, margins, dexterity.
+
+Type I (serial): `det Jq = 0`, a chain stretched or folded. Type II (parallel):
+`det Jx = 0`, the distal-link wrenches meet in a point or are parallel. The
+margins are dimensionless, in [0, 1], and 0 exactly at the singularity.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+from jax import Array
+
+from rrr3jax.kinematics.jacobians import jacobian_q_diagonal, jacobian_x
+from rrr3jax.linalg import det3
+from rrr3jax.params import Geometry
+
+
+def characteristic_length(geometry: Geometry) -> Array:
+    """Platform circumradius [m]: converts the rotation column of `Jx` to metres."""
+    return jnp.max(jnp.sqrt(jnp.sum(geometry.platform**2, -1)))
+
+
+def normalized_jacobian_x(geometry: Geometry, pose: Array, theta: Array) -> Array:
+    """`Jx` (3, 3) with its phi column divided by the characteristic length (unitless)."""
+    jx = jacobian_x(geometry, pose, theta)
+    return jx.at[:, 2].divide(characteristic_length(geometry))
+
+
+def type_i_margins(geometry: Geometry, pose: Array, theta: Array) -> Array:
+    """Per-chain type I margins (3,): `|Jq_ii| / l1_i = |sin(psi_i - theta_i)|`."""
+    return jnp.abs(jacobian_q_diagonal(geometry, pose, theta)) / geometry.proximal_length
+
+
+def type_ii_margin(geometry: Geometry, pose: Array, theta: Array) -> Array:
+    """Type II margin (): `|det Jx_n| / prod_i |row_i(Jx_n)|`, Hadamard's ratio of the
+    normalized `Jx`: 1 for orthogonal wrenches, 0 at a parallel singularity."""
+    jx = normalized_jacobian_x(geometry, pose, theta)
+    return jnp.abs(det3(jx)) / jnp.prod(jnp.sqrt(jnp.sum(jx * jx, -1)))
+
+
+def dexterity(geometry: Geometry, pose: Array, theta: Array) -> Array:
+    """Inverse condition number (): of `J = Jq^-1 Jx_n`, in [0, 1] (0 at either singularity)."""
+    jq = jacobian_q_diagonal(geometry, pose, theta)
+    jac = normalized_jacobian_x(geometry, pose, theta) / jq[:, None]
+    s = jnp.linalg.svd(jac, compute_uv=False)
+    return jnp.where(jnp.all(jnp.isfinite(jac)), s[-1] / s[0], 0.0)
+
+
+class SingularityMeasures(NamedTuple):
+    """Every singularity measure of one configuration.
+
+    Attributes:
+      det_jx: () `det Jx` [m] (planar ordering).
+      det_jq: () `det Jq` [m^3].
+      cond_jx: () 2-norm condition number of the normalized `Jx`.
+      cond_jq: () condition number of `Jq`, `max |Jq_ii| / min |Jq_ii|`.
+      type_i_margin: () smallest per-chain type I margin.
+      type_ii_margin: () see `type_ii_margin`.
+      dexterity: () see `dexterity`.
+    """
+
+    det_jx: Array
+    det_jq: Array
+    cond_jx: Array
+    cond_jq: Array
+    type_i_margin: Array
+    type_ii_margin: Array
+    dexterity: Array
+
+
+def singularity_measures(geometry: Geometry, pose: Array, theta: Array) -> SingularityMeasures:
+    """All measures for a pose (3,) and actuated angles (3,)."""
+    jq = jnp.abs(jacobian_q_diagonal(geometry, pose, theta))
+    s = jnp.linalg.svd(normalized_jacobian_x(geometry, pose, theta), compute_uv=False)
+    return SingularityMeasures(
+        det_jx=det3(jacobian_x(geometry, pose, theta)),
+        det_jq=jnp.prod(jacobian_q_diagonal(geometry, pose, theta)),
+        cond_jx=s[0] / s[-1],
+        cond_jq=jnp.max(jq) / jnp.min(jq),
+        type_i_margin=jnp.min(type_i_margins(geometry, pose, theta)),
+        type_ii_margin=type_ii_margin(geometry, pose, theta),
+        dexterity=dexterity(geometry, pose, theta),
+    )

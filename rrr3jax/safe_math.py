@@ -1,0 +1,28 @@
+"""Elementary functions that stay differentiable at the edges of their domain."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jax import Array
+
+
+def safe_sqrt(x: Array, floor: float = 0.0) -> Array:
+    """`sqrt(max(x, floor))` whose gradient is 0, not inf/NaN, where `x <= floor`."""
+    positive = x > floor
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), jnp.sqrt(floor))
+
+
+def safe_norm(v: Array, axis: int = -1) -> Array:
+    """Euclidean norm with a zero (not NaN) gradient at the zero vector."""
+    return safe_sqrt(jnp.sum(v * v, axis=axis))
+
+
+def safe_atan2(y: Array, x: Array) -> Array:
+    """`atan2(y, x)` with a zero gradient, not NaN, at `x = y = 0`."""
+    origin = (x == 0.0) & (y == 0.0)
+    return jnp.where(origin, 0.0, jnp.arctan2(jnp.where(origin, 1.0, y), x))
+
+
+def unwrap_near(angle: Array, reference: Array) -> Array:
+    """`angle + 2 pi k` closest to `reference` (angles are never wrapped elsewhere)."""
+    return reference + jnp.remainder(angle - reference + jnp.pi, 2.0 * jnp.pi) - jnp.pi
