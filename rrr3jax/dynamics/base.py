@@ -89,6 +89,9 @@ class Model(Protocol):
     def diagnostics(self, params: RobotParams, state: Phase) -> Diagnostics:
         """Singularity margins, modes, closure and status of a state."""
 
+    def platform_wrench(self, params: RobotParams, observation: Observation, tau: Array) -> Array:
+        """The paper's `tau_x` (3,): the platform wrench `(fx, fy, mz)` of torques `tau`."""
+
     def inverse_dynamics(
         self, params: RobotParams, observation: Observation, joint_acceleration: Array
     ) -> Array:

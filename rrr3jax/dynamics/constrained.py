@@ -27,6 +27,7 @@ from rrr3jax.dynamics.base import CONSTRAINT_SINGULAR, OK, Diagnostics, Observat
 from rrr3jax.dynamics.health import configuration_diagnostics
 from rrr3jax.kinematics.positions import distal_angles
 from rrr3jax.linalg import cholesky_min_pivot, cholesky_solve
+from rrr3jax.kinematics.jacobians import platform_wrench
 from rrr3jax.params import RobotParams
 from rrr3jax.phase import Phase
 
@@ -120,6 +121,9 @@ class ConstrainedModel:
 
     def diagnostics(self, params: RobotParams, state: Phase) -> Diagnostics:
         return configuration_diagnostics(params, state.position, self.status(params, state))
+
+    def platform_wrench(self, params: RobotParams, observation: Observation, tau: Array) -> Array:
+        return platform_wrench(params.geometry, observation.pose, observation.theta, tau)
 
     def inverse_dynamics(
         self, params: RobotParams, observation: Observation, joint_acceleration: Array

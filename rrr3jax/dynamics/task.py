@@ -19,6 +19,7 @@ from jax import Array
 from rrr3jax.dynamics import bodies, reduced
 from rrr3jax.dynamics.base import NOT_ASSEMBLED, OK, TYPE_I_SINGULAR, Diagnostics, Observation
 from rrr3jax.dynamics.health import configuration_diagnostics
+from rrr3jax.kinematics.jacobians import platform_wrench
 from rrr3jax.params import RobotParams
 from rrr3jax.phase import Phase
 
@@ -62,6 +63,9 @@ class TaskModel:
     def diagnostics(self, params: RobotParams, state: Phase) -> Diagnostics:
         a = reduced.assemble(params, state.position, state.velocity)
         return configuration_diagnostics(params, a.q, self.status(params, state))
+
+    def platform_wrench(self, params: RobotParams, observation: Observation, tau: Array) -> Array:
+        return platform_wrench(params.geometry, observation.pose, observation.theta, tau)
 
     def inverse_dynamics(
         self, params: RobotParams, observation: Observation, joint_acceleration: Array

@@ -14,14 +14,14 @@ def semi_implicit_euler(
 ) -> Phase:
     """One symplectic Euler step, velocity first.
 
-    `v_{n+1} = v_n + dt a(t_n, q_n, v_n)`, then `q_{n+1} = q_n + dt v_{n+1}`.
-    The position rate returned by `vector_field` is ignored: this assumes it
-    equals the velocity (true for every model here), and needs `position` and
-    `velocity` to have the same tree structure.
+    `v_{n+1} = v_n + dt a_n`, then `q_{n+1} = q_n + dt (qdot_n + dt a_n)`, with
+    `(qdot_n, a_n)` the rates at `(t_n, q_n, v_n)`. Where the position rate is the
+    velocity this is the usual `q_{n+1} = q_n + dt v_{n+1}`; a position leaf whose
+    rate is not (an accumulated quantity such as actuator work) advances by
+    explicit Euler. `position` and `velocity` must have the same tree structure.
 
     Args:
-      vector_field: `vector_field(t, state) -> Phase` of rates; only the velocity
-        rate (acceleration) is used.
+      vector_field: `vector_field(t, state) -> Phase` of rates.
       state: the state at `t`, leaves of any shape.
       t: () time at the start of the step [s].
       dt: () step size [s].
@@ -29,7 +29,7 @@ def semi_implicit_euler(
     Returns:
       The state at `t + dt`, with the structure and leaf dtypes of `state`.
     """
-    acceleration = vector_field(t, state).velocity
-    velocity = advance(state.velocity, dt, [acceleration], [1.0])
-    position = advance(state.position, dt, [velocity], [1.0])
+    rates = vector_field(t, state)
+    velocity = advance(state.velocity, dt, [rates.velocity], [1.0])
+    position = advance(state.position, dt, [rates.position, rates.velocity], [1.0, dt])
     return Phase(position, velocity)

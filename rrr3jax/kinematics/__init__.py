@@ -16,6 +16,7 @@ from rrr3jax.kinematics.jacobians import jacobian_q_diagonal as jacobian_q_diago
 from rrr3jax.kinematics.jacobians import jacobian_x as jacobian_x
 from rrr3jax.kinematics.jacobians import jacobian_x_paper as jacobian_x_paper
 from rrr3jax.kinematics.jacobians import joint_rate as joint_rate
+from rrr3jax.kinematics.jacobians import platform_wrench as platform_wrench
 from rrr3jax.kinematics.jacobians import pose_rate as pose_rate
 from rrr3jax.kinematics.jacobians import reciprocal_wrenches as reciprocal_wrenches
 from rrr3jax.kinematics.positions import JointPositions as JointPositions

@@ -95,3 +95,10 @@ def distal_rate(geometry: Geometry, pose: Array, theta: Array, pose_velocity: Ar
     b_rate = theta_rate[:, None] * jnp.stack([-b_arm[:, 1], b_arm[:, 0]], -1)
     perp_n = jnp.stack([-n[:, 1], n[:, 0]], -1)
     return jnp.sum((c_rate - b_rate) * perp_n, -1) / geometry.distal_length
+
+
+def platform_wrench(geometry: Geometry, pose: Array, theta: Array, tau: Array) -> Array:
+    """Platform wrench `(fx, fy, mz)` (3,) statically equivalent to joint torques `tau` (3,):
+    `tau_x = Jx^T Jq^-1 tau` (equal power, `tau_x . Xdot = tau . thetadot`)."""
+    jq = jacobian_q_diagonal(geometry, pose, theta)
+    return jacobian_x(geometry, pose, theta).T @ (tau / jq)

@@ -1,0 +1,60 @@
+"""The `rrr3jax` command line: one module per command, each with
+`add_arguments(parser)` and `run(args) -> int`.
+
+Computes in float64 unless `--float32` is given. Bad input (a config error, a
+file that exists, a missing folder) prints one line on stderr and exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+COMMANDS = {
+    "kinematics": ("rrr3jax.cli.kinematics", "print the kinematics of a configured robot"),
+    "simulate": ("rrr3jax.cli.simulate", "simulate a config and write the result"),
+}
+
+
+def _parser() -> argparse.ArgumentParser:
+    from rrr3jax import __version__
+
+    parser = argparse.ArgumentParser(prog="rrr3jax", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"rrr3jax {__version__}")
+    parser.add_argument(
+        "--float32", action="store_true", help="compute in float32 (default: float64)"
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (module, help_text) in COMMANDS.items():
+        command = sub.add_parser(name, help=help_text, description=help_text)
+        command.set_defaults(module=module)
+        command.add_argument(
+            "--float32", action="store_true", help="compute in float32 (default: float64)"
+        )
+        importlib.import_module(module).add_arguments(command)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point of the `rrr3jax` console script."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    import jax
+
+    jax.config.update("jax_enable_x64", not args.float32)
+    from rrr3jax.config import ConfigError
+
+    try:
+        return importlib.import_module(args.module).run(args)
+    except (ConfigError, ValueError, FileNotFoundError, FileExistsError) as error:
+        message = " ".join(str(error).split())
+        print(f"rrr3jax {args.command}: error: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"rrr3jax {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

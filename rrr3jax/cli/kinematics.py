@@ -1,0 +1,74 @@
+"""`rrr3jax kinematics CONFIG`: pose, joint angles, passive angles, Jacobians, margins."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rrr3jax.cli.common import add_config_argument, load
+
+MEASURES = ("type_ii_margin", "type_i_margin", "dexterity")
+
+
+def add_arguments(parser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--draw", type=Path, metavar="PNG", help="write a drawing of the robot")
+    parser.add_argument("--map", type=Path, metavar="PNG", help="write a workspace map")
+    parser.add_argument(
+        "--measure", choices=MEASURES, default="type_ii_margin", help="quantity of --map"
+    )
+    parser.add_argument("--grid", type=int, default=121, help="points per axis of --map")
+    parser.add_argument("--force", action="store_true", help="overwrite existing PNGs")
+
+
+def _fmt(values) -> str:
+    return np.array2string(np.asarray(values), precision=6, suppress_small=True, separator=", ")
+
+
+def run(args) -> int:
+    from rrr3jax import kinematics as k
+    from rrr3jax import plotting
+    from rrr3jax.results import check_output_path
+    from rrr3jax.workspace import workspace_map
+
+    for path in (args.draw, args.map):
+        if path is not None:
+            check_output_path(path, args.force)
+    config = load(args)
+    geometry = config.params.geometry
+    pose = np.asarray(config.initial_pose)
+    ik = k.inverse_kinematics(geometry, pose)
+    theta = ik.theta
+    passive = k.passive_angles(geometry, pose, theta)
+    joints = k.joint_positions(geometry, pose, theta)
+    measures = k.singularity_measures(geometry, pose, theta)
+    lines = [
+        f"config: {config.source}",
+        f"pose (x, y, phi) [m, m, rad]: {_fmt(pose)}",
+        f"working modes: {_fmt(geometry.working_modes)}",
+        f"actuated angles theta [rad]: {_fmt(theta)}",
+        f"distal link angles psi [rad]: {_fmt(ik.distal_angle)}",
+        f"passive angles at B (psi - theta) [rad]: {_fmt(passive.elbow)}",
+        f"passive angles at C (phi - psi) [rad]: {_fmt(passive.platform)}",
+        f"B [m]: {_fmt(joints.elbow)}",
+        f"C [m]: {_fmt(joints.platform)}",
+        "Jx (planar, columns x, y, phi):",
+        _fmt(k.jacobian_x(geometry, pose, theta)),
+        "Jx (paper, columns theta_x, theta_y, theta_z, x, y, z):",
+        _fmt(k.jacobian_x_paper(geometry, pose, theta)),
+        f"Jq (diagonal) [m]: {_fmt(k.jacobian_q_diagonal(geometry, pose, theta))}",
+    ]
+    lines += [f"{name}: {float(value):.6g}" for name, value in measures._asdict().items()]
+    print("\n".join(lines))
+    if args.draw is not None:
+        plotting.save_robot_drawing(args.draw, joints, pose, title=Path(config.source).name)
+        print(f"wrote {args.draw}")
+    if args.map is not None:
+        xs, ys, values = workspace_map(geometry, float(pose[2]), args.measure, args.grid)
+        plotting.save_workspace_map(
+            args.map, xs, ys, values, geometry.base, args.measure,
+            title=f"{args.measure} at phi = {pose[2]:.3g} rad",
+        )
+        print(f"wrote {args.map}")
+    return 0

@@ -1,0 +1,96 @@
+"""`rrr3jax simulate CONFIG --out RESULT.npz`: run a config, write the trajectory."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rrr3jax.cli.common import add_config_argument, dtype_of, load
+
+
+def add_arguments(parser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--out", type=Path, required=True, metavar="RESULT.npz")
+    parser.add_argument("--csv", type=Path, metavar="RESULT.csv", help="also write a CSV")
+    parser.add_argument("--plot", type=Path, metavar="DIR", help="write PNGs of q, error, tau_q, tau_x")
+    parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
+
+
+def run(args) -> int:
+    import jax
+
+    from rrr3jax import plotting
+    from rrr3jax.cli.common import output_folder
+    from rrr3jax.config import config_to_dict
+    from rrr3jax.dynamics.base import STATUS_NAMES
+    from rrr3jax.problem import build_problem
+    from rrr3jax.results import check_output_path, save_csv, save_npz, trajectory_arrays
+
+    check_output_path(args.out, args.force)
+    if args.csv is not None:
+        check_output_path(args.csv, args.force)
+    if args.plot is not None and not args.plot.parent.is_dir():
+        raise ValueError(f"{args.plot}: the folder {args.plot.parent} does not exist")
+    config = load(args)
+    problem = build_problem(config, dtype_of(args))
+    start = time.perf_counter()
+    trajectory = jax.block_until_ready(problem.run())
+    elapsed = time.perf_counter() - start
+    arrays = trajectory_arrays(trajectory)
+    status = int(arrays["status"][-1])
+    stopped = np.flatnonzero(arrays["status"] != 0)
+    metadata = dict(
+        config=config_to_dict(config),
+        source=str(config.source),
+        model=config.model.kind,
+        formulation=config.model.formulation,
+        status=status,
+        status_name=STATUS_NAMES.get(status, "unknown"),
+        dtype="float32" if args.float32 else "float64",
+    )
+    save_npz(args.out, trajectory, json.loads(json.dumps(metadata, default=str)))
+    if args.csv is not None:
+        save_csv(args.csv, arrays)
+    if args.plot is not None:
+        folder = output_folder(args.plot, args.force)
+        target = np.asarray(problem.reference.joints(problem.params, 0.0).value)
+        plotting.save_response_figures(
+            folder, arrays["t"], arrays["theta"], target - arrays["theta"], arrays["tau"],
+            arrays["platform_wrench"],
+        )
+    events = _events(arrays)
+    print(
+        f"simulated {arrays['t'][-1]:g} s ({problem.num_steps} steps, {config.model.kind} model"
+        f"{', ' + config.model.formulation if config.model.kind == 'full' else ''}) in {elapsed:.2f} s "
+        f"(compile included); status: {STATUS_NAMES.get(status, status)}"
+        + (f" from t = {arrays['t'][stopped[0]]:g} s" if stopped.size else "")
+    )
+    print(
+        f"energy drift {np.max(np.abs(arrays['energy'] - arrays['energy'][0] - arrays['work'])):.3g} J, "
+        f"max closure {np.max(arrays['closure']):.3g} m, "
+        f"min type I margin {np.min(arrays['type_i_margin']):.3g}, "
+        f"min type II margin {np.min(arrays['type_ii_margin']):.3g}"
+    )
+    for line in events:
+        print(line)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _events(arrays) -> list[str]:
+    """Working-mode and assembly-mode changes between saved samples."""
+    t = arrays["t"]
+    lines = []
+    modes = arrays["working_modes"]
+    for i in np.flatnonzero(np.any(np.diff(modes, axis=0) != 0, axis=1)):
+        lines.append(
+            f"t = {t[i + 1]:.4g} s: working modes {modes[i].astype(int).tolist()} -> "
+            f"{modes[i + 1].astype(int).tolist()} (a type I singularity crossed)"
+        )
+    sign = arrays["assembly_sign"]
+    for i in np.flatnonzero(np.diff(sign) != 0):
+        lines.append(f"t = {t[i + 1]:.4g} s: assembly mode changed (a type II singularity crossed)")
+    return lines

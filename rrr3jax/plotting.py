@@ -1,0 +1,98 @@
+"""Matplotlib figures: the robot drawn to scale, workspace maps, response plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+CHAIN_COLORS = ("tab:blue", "tab:orange", "tab:green")
+
+
+def draw_robot(ax, joints, pose=None, labels: bool = True, alpha: float = 1.0) -> None:
+    """Draws base, links and platform from `JointPositions` (arrays (3, 2)) on `ax`."""
+    a, b, c = (np.asarray(x) for x in joints)
+    ax.fill(*np.vstack([a, a[:1]]).T, color="0.9", zorder=0, alpha=alpha)
+    ax.fill(*np.vstack([c, c[:1]]).T, color="tab:red", alpha=0.25 * alpha, zorder=1)
+    ax.plot(*np.vstack([c, c[:1]]).T, color="tab:red", lw=2, alpha=alpha)
+    for i in range(3):
+        color = CHAIN_COLORS[i]
+        ax.plot([a[i, 0], b[i, 0]], [a[i, 1], b[i, 1]], color=color, lw=4, alpha=alpha)
+        ax.plot([b[i, 0], c[i, 0]], [b[i, 1], c[i, 1]], color=color, lw=2.5, alpha=alpha)
+        ax.plot(*a[i], "ks", ms=8, alpha=alpha)
+        ax.plot(*b[i], "o", color="k", mfc="w", ms=6, alpha=alpha)
+        ax.plot(*c[i], "o", color="k", mfc="w", ms=6, alpha=alpha)
+        if labels:
+            ax.annotate(f"A{i + 1}", a[i], xytext=(-14, -12), textcoords="offset points")
+            ax.annotate(f"B{i + 1}", b[i], xytext=(5, 5), textcoords="offset points")
+            ax.annotate(f"C{i + 1}", c[i], xytext=(5, -12), textcoords="offset points")
+    if pose is not None:
+        ax.plot(pose[0], pose[1], "+", color="tab:red", ms=10)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+
+
+def save_robot_drawing(path, joints, pose, title: str = "") -> None:
+    """Writes a PNG of the robot at one configuration."""
+    fig, ax = plt.subplots(figsize=(6, 6))
+    draw_robot(ax, joints, pose)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def save_workspace_map(path, xs, ys, values, base, label: str, title: str = "") -> None:
+    """Writes a PNG heat map of `values` (ny, nx) over the grid `xs` (nx,), `ys` (ny,);
+    NaN where the pose is out of reach."""
+    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    mesh = ax.pcolormesh(xs, ys, values, shading="auto", cmap="viridis", vmin=0.0)
+    fig.colorbar(mesh, ax=ax, label=label)
+    base = np.asarray(base)
+    ax.fill(*np.vstack([base, base[:1]]).T, fill=False, color="k", lw=1)
+    ax.plot(base[:, 0], base[:, 1], "ks")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _series(ax, t, values, ylabel, names):
+    values = np.asarray(values)
+    for i in range(values.shape[1]):
+        ax.plot(t, values[:, i], color=CHAIN_COLORS[i], label=names[i])
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend()
+
+
+def save_response_figures(out_dir, t, theta, error, tau, tau_x, prefix: str = "") -> list[Path]:
+    """The analogs of the paper's Figs. 4-7 (q, error of q, tau_q, tau_x) as PNGs."""
+    out_dir = Path(out_dir)
+    joint_names = [r"$\theta_1$", r"$\theta_2$", r"$\theta_3$"]
+    figures = [
+        ("q", theta, "q [rad]", joint_names),
+        ("error", error, "error of q [rad]", [f"$e_{i}$" for i in (1, 2, 3)]),
+        ("tau_q", tau, r"$\tau_q$ [N m]", [rf"$\tau_{i}$" for i in (1, 2, 3)]),
+        ("tau_x", tau_x, r"$\tau_x$", [r"$f_x$ [N]", r"$f_y$ [N]", r"$m_z$ [N m]"]),
+    ]
+    paths = []
+    for name, values, ylabel, names in figures:
+        fig, ax = plt.subplots(figsize=(6.4, 3.8))
+        _series(ax, t, values, ylabel, names)
+        fig.tight_layout()
+        path = out_dir / f"{prefix}{name}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths

@@ -1,0 +1,156 @@
+"""From a `Config` to the objects `simulate` takes: model, controller, gains, reference."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rrr3jax.config import Config
+from rrr3jax.controllers import (
+    PD,
+    CircleTrajectory,
+    ComputedTorque,
+    Gains,
+    JointSetpoint,
+    NoTorque,
+    OpenLoop,
+    PDGravity,
+    PoseSetpoint,
+    read_torque_csv,
+)
+from rrr3jax.dynamics.constrained import ConstrainedModel
+from rrr3jax.dynamics.paper import PaperModel
+from rrr3jax.dynamics.task import TaskModel
+from rrr3jax.simulate import Actuation, Trajectory, rollout, simulate
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """Everything one simulation needs; arguments of `rrr3jax.simulate.rollout`."""
+
+    model: object
+    controller: object
+    params: object
+    gains: Gains
+    reference: object
+    initial_pose: jax.Array
+    initial_pose_rate: jax.Array
+    actuation: Actuation
+    dt: float
+    num_steps: int
+    save_every: int
+    integrator: str
+    control: str
+
+    def arguments(self) -> tuple:
+        """Positional array arguments of `rollout`, in order."""
+        return (
+            self.model,
+            self.controller,
+            self.params,
+            self.gains,
+            self.reference,
+            self.initial_pose,
+            self.initial_pose_rate,
+            self.actuation,
+            self.dt,
+        )
+
+    def options(self) -> dict:
+        """Static keyword arguments of `rollout`."""
+        return dict(
+            num_steps=self.num_steps,
+            save_every=self.save_every,
+            integrator=self.integrator,
+            control=self.control,
+        )
+
+    def run(self, jit: bool = True) -> Trajectory:
+        """Simulates the problem (jitted by default)."""
+        return (simulate if jit else rollout)(*self.arguments(), **self.options())
+
+
+def build_model(config: Config, dtype):
+    """The dynamics model a config names."""
+    model = config.model
+    if model.kind == "paper":
+        return PaperModel(jnp.asarray(model.linearization_pose, dtype), reading=model.reading)
+    return ConstrainedModel() if model.formulation == "constrained" else TaskModel()
+
+
+def _joint_target(model, params, pose, dtype):
+    state = model.initial_state(params, jnp.asarray(pose, dtype), jnp.zeros(3, dtype))
+    return model.observe(params, state).theta
+
+
+def build_reference(config: Config, model, params, dtype):
+    """The reference of `[controller]`; without a target, hold the initial configuration."""
+    c = config.controller
+    if c.trajectory is not None:
+        tr = c.trajectory
+        start = np.array([tr.center[0] + tr.radius, tr.center[1], tr.phi])
+        return CircleTrajectory(
+            jnp.asarray(tr.center, dtype),
+            jnp.asarray(tr.radius, dtype),
+            jnp.asarray(tr.period, dtype),
+            jnp.asarray(tr.phi, dtype),
+            _joint_target(model, params, start, dtype),
+        )
+    if c.target_pose is not None:
+        pose = jnp.asarray(c.target_pose, dtype)
+        return PoseSetpoint(pose, _joint_target(model, params, pose, dtype))
+    if c.target_joints is not None:
+        return JointSetpoint(jnp.asarray(c.target_joints, dtype))
+    pose = jnp.asarray(config.initial_pose, dtype)
+    return PoseSetpoint(pose, _joint_target(model, params, pose, dtype))
+
+
+def build_controller(config: Config, model, dtype):
+    """The controller of `[controller]`."""
+    c = config.controller
+    if c.kind == "none":
+        return NoTorque()
+    if c.kind == "pd":
+        return PD()
+    if c.kind == "pd_gravity":
+        return PDGravity(model)
+    if c.kind == "computed_torque":
+        return ComputedTorque(model, space=c.space or "joint")
+    times, torques = read_torque_csv(c.torque_file, duration=config.simulation.duration)
+    return OpenLoop(jnp.asarray(times, dtype), jnp.asarray(torques, dtype))
+
+
+def build_problem(config: Config, dtype=None) -> Problem:
+    """A `Problem` from a config; `dtype` defaults to JAX's default float."""
+    dtype = dtype or jnp.result_type(float)
+    params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), config.params)
+    model = build_model(config, dtype)
+    c = config.controller
+    kp = c.kp if c.kp is not None else np.zeros(3)
+    kd = c.kd if c.kd is not None else np.zeros(3)
+    noise = c.noise_std if c.noise_std is not None else np.zeros(3)
+    limit = c.torque_limit if c.torque_limit is not None else np.full(3, np.inf)
+    actuation = Actuation(
+        jnp.asarray(limit, dtype),
+        jnp.asarray(noise, dtype),
+        jax.random.key_data(jax.random.key(c.noise_seed)),
+    )
+    sim = config.simulation
+    return Problem(
+        model=model,
+        controller=build_controller(config, model, dtype),
+        params=params,
+        gains=Gains(jnp.asarray(kp, dtype), jnp.asarray(kd, dtype)),
+        reference=build_reference(config, model, params, dtype),
+        initial_pose=jnp.asarray(config.initial_pose, dtype),
+        initial_pose_rate=jnp.asarray(config.initial_velocity, dtype),
+        actuation=actuation,
+        dt=sim.dt,
+        num_steps=sim.num_steps,
+        save_every=sim.save_every,
+        integrator=sim.integrator,
+        control="sampled" if np.any(noise > 0) else "continuous",
+    )

@@ -1,0 +1,110 @@
+"""Writing and reading simulation results (npz and CSV), never half-written."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from rrr3jax.simulate import Trajectory
+
+FORMAT = "rrr3jax-trajectory"
+FORMAT_VERSION = 1
+_VECTOR_FIELDS = ("theta", "theta_rate", "pose", "pose_rate", "tau", "platform_wrench", "working_modes")
+_COLUMN_NAMES = {
+    "theta": ("theta1", "theta2", "theta3"),
+    "theta_rate": ("thetadot1", "thetadot2", "thetadot3"),
+    "pose": ("x", "y", "phi"),
+    "pose_rate": ("xdot", "ydot", "phidot"),
+    "tau": ("tau1", "tau2", "tau3"),
+    "platform_wrench": ("tau_x_fx", "tau_x_fy", "tau_x_mz"),
+    "working_modes": ("mode1", "mode2", "mode3"),
+}
+
+
+def check_output_path(path: str | Path, force: bool) -> Path:
+    """Raises `ValueError` if `path` exists (without `force`) or its folder does not."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise ValueError(f"{path}: the folder {path.parent} does not exist; create it first")
+    if path.exists() and not force:
+        raise ValueError(f"{path} exists; pass --force to overwrite it")
+    return path
+
+
+def _atomic_write(path: Path, write) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def trajectory_arrays(trajectory: Trajectory) -> dict[str, np.ndarray]:
+    """The saved samples of a trajectory as NumPy arrays (final state left out)."""
+    return {
+        name: np.asarray(value)
+        for name, value in trajectory._asdict().items()
+        if name != "final_state"
+    }
+
+
+def save_npz(path: str | Path, trajectory: Trajectory, metadata: dict) -> None:
+    """Writes `trajectory` and JSON `metadata` to an npz file atomically."""
+    arrays = trajectory_arrays(trajectory)
+    meta = dict(metadata, format=FORMAT, format_version=FORMAT_VERSION)
+    path = Path(path)
+
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays, metadata=np.array(json.dumps(meta)))
+
+    _atomic_write(path, write)
+
+
+def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    """Reads an npz written by `save_npz`; `ValueError` if it is not one."""
+    path = Path(path)
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{path}: not a readable npz file ({error})") from None
+    if "metadata" not in data.files:
+        raise ValueError(f"{path}: not an rrr3jax result (no metadata); make it with rrr3jax simulate")
+    meta = json.loads(str(data["metadata"]))
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"{path}: not an rrr3jax trajectory (format {meta.get('format')!r})")
+    missing = [n for n in Trajectory._fields if n != "final_state" and n not in data.files]
+    if missing:
+        raise ValueError(f"{path}: missing fields {', '.join(missing)}")
+    return {name: data[name] for name in data.files if name != "metadata"}, meta
+
+
+def csv_table(arrays: dict[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
+    """Column names and a 2-D table of the per-sample arrays of one trajectory."""
+    names, columns = [], []
+    for name, value in arrays.items():
+        value = np.asarray(value, dtype=float)
+        if name in _VECTOR_FIELDS:
+            names.extend(_COLUMN_NAMES[name])
+            columns.extend(value.T)
+        else:
+            names.append(name)
+            columns.append(value)
+    return names, np.stack(columns, 1)
+
+
+def save_csv(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """Writes the per-sample arrays of one trajectory as CSV atomically."""
+    names, table = csv_table(arrays)
+
+    def write(tmp):
+        np.savetxt(tmp, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+
+    _atomic_write(Path(path), write)

@@ -1,0 +1,221 @@
+"""Closed-loop simulation: a model, a controller and a fixed-step integrator in `lax.scan`.
+
+`rollout` is the pure function (vmap it over any leaf: parameters, gains,
+references, initial states, noise keys); `simulate` is its jitted entry point.
+Every step: the controller is evaluated (inside every integrator stage for
+`control="continuous"`, or once per step and held for `control="sampled"`,
+a zero-order hold as on a real controller and in MuJoCo), the torques are
+saturated, the integrator advances the model and the actuator work, the model
+removes constraint drift, and the model's status is checked: from the first
+step whose status is not OK (or whose state is not finite) the state stays
+frozen and the status is kept, so a batch never fills with NaN.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+from rrr3jax import integrators
+from rrr3jax.controllers.base import Controller, Gains
+from rrr3jax.controllers.references import Reference
+from rrr3jax.dynamics.base import NON_FINITE, OK, Model, Observation
+from rrr3jax.params import RobotParams
+from rrr3jax.phase import Phase
+
+CONTROL_MODES = ("continuous", "sampled")
+
+
+class Actuation(NamedTuple):
+    """Actuator and sensor models, leaves so they can be swept.
+
+    Attributes:
+      torque_limit: (3,) saturation `|tau_i| <= limit_i` [N m]; `inf` for none.
+      noise_std: (3,) standard deviation of the noise added to every measured
+        coordinate of joint i and pose coordinate i (angles [rad], rates [rad/s]
+        or [m], [m/s]); 0 for none. Needs `control="sampled"`.
+      key: a `jax.random` key for the noise, folded with the step index.
+    """
+
+    torque_limit: Array
+    noise_std: Array
+    key: Array
+
+
+def ideal_actuation(dtype=None) -> Actuation:
+    """No saturation and no noise."""
+    dtype = dtype or jnp.result_type(float)
+    return Actuation(
+        jnp.full(3, jnp.inf, dtype), jnp.zeros(3, dtype), jax.random.key_data(jax.random.key(0))
+    )
+
+
+class Trajectory(NamedTuple):
+    """Saved samples of a simulation, initial state first; N = num_steps // save_every + 1.
+
+    Attributes:
+      t: (N,) time [s].
+      theta, theta_rate: (N, 3) actuated angles [rad] and rates.
+      pose, pose_rate: (N, 3) `(x, y, phi)` and its rates.
+      tau: (N, 3) actuator torques commanded at the sample [N m].
+      platform_wrench: (N, 3) the paper's `tau_x`.
+      energy: (N,) `T + V` [J]. work: (N,) actuator work since t = 0 [J].
+      type_i_margin, type_ii_margin: (N,) singularity margins.
+      working_modes: (N, 3) elbow signs. assembly_sign: (N,) `sign(det Jx)`.
+      closure: (N,) loop-closure error [m].
+      status: (N,) int32 model status at the sample (see `rrr3jax.dynamics.base`).
+      final_state: the model state after the last step (a `Phase`).
+    """
+
+    t: Array
+    theta: Array
+    theta_rate: Array
+    pose: Array
+    pose_rate: Array
+    tau: Array
+    platform_wrench: Array
+    energy: Array
+    work: Array
+    type_i_margin: Array
+    type_ii_margin: Array
+    working_modes: Array
+    assembly_sign: Array
+    closure: Array
+    status: Array
+    final_state: Phase
+
+
+def _noisy(observation: Observation, actuation: Actuation, step: Array) -> Observation:
+    key = jax.random.fold_in(jax.random.wrap_key_data(actuation.key), step)
+    noise = jax.random.normal(key, (4, 3), observation.theta.dtype) * actuation.noise_std
+    return Observation(*(value + n for value, n in zip(observation, noise, strict=True)))
+
+
+def rollout(
+    model: Model,
+    controller: Controller,
+    params: RobotParams,
+    gains: Gains,
+    reference: Reference,
+    initial_pose: Array,
+    initial_pose_rate: Array,
+    actuation: Actuation,
+    dt: Array,
+    *,
+    num_steps: int,
+    save_every: int = 1,
+    integrator: str = "rk4",
+    control: str = "continuous",
+) -> Trajectory:
+    """Simulates one robot for `num_steps` steps of `dt` [s] from a pose (3,) and twist (3,).
+
+    `num_steps`, `save_every`, `integrator` and `control` are static; every other
+    argument is a pytree of array leaves. Raises `ValueError` for bad structure.
+    """
+    if control not in CONTROL_MODES:
+        raise ValueError(f"unknown control mode {control!r}: choose one of {CONTROL_MODES}")
+    if num_steps < 1 or save_every < 1 or num_steps % save_every:
+        raise ValueError(
+            f"num_steps={num_steps} must be a positive multiple of save_every={save_every}"
+        )
+    step = integrators.get(integrator)
+    sampled = control == "sampled"
+
+    def torque_at(state: Phase, t: Array, index: Array) -> Array:
+        observation = model.observe(params, state)
+        if sampled:
+            observation = _noisy(observation, actuation, index)
+        tau = controller.torque(gains, params, observation, reference, t)
+        return jnp.clip(tau, -actuation.torque_limit, actuation.torque_limit)
+
+    def advance(carry, index):
+        (state, work), status = carry
+        t = index * dt
+        held = torque_at(state, t, index) if sampled else None
+
+        def field(time, augmented: Phase) -> Phase:
+            (position, _), (velocity, _) = augmented
+            current = Phase(position, velocity)
+            tau = held if sampled else torque_at(current, time, index)
+            rates = model.vector_field(params, current, tau)
+            power = jnp.dot(tau, model.observe(params, current).theta_rate)
+            return Phase((rates.position, power), (rates.velocity, jnp.zeros_like(power)))
+
+        augmented = Phase((state.position, work), (state.velocity, jnp.zeros_like(work)))
+        (position, new_work), (velocity, _) = step(field, augmented, t, dt)
+        new_state = model.project(params, Phase(position, velocity))
+        finite = jnp.all(jnp.isfinite(new_state.position)) & jnp.all(
+            jnp.isfinite(new_state.velocity)
+        )
+        new_status = jnp.where(finite, model.status(params, new_state), NON_FINITE)
+        stop = (status != OK) | (new_status != OK)
+        keep = lambda new, old: jnp.where(stop, old, new)  # noqa: E731
+        carry_state = jax.tree_util.tree_map(keep, new_state, state)
+        carry = ((carry_state, keep(new_work, work)), jnp.where(status != OK, status, new_status))
+        return carry, None
+
+    def block(carry, first_index):
+        carry, _ = jax.lax.scan(advance, carry, first_index + jnp.arange(save_every))
+        return carry, carry
+
+    def record(state: Phase, work: Array, status: Array, index: Array) -> dict:
+        t = index * dt
+        observation = model.observe(params, state)
+        tau = torque_at(state, t, index)
+        health = model.diagnostics(params, state)
+        return dict(
+            t=t,
+            theta=observation.theta,
+            theta_rate=observation.theta_rate,
+            pose=observation.pose,
+            pose_rate=observation.pose_rate,
+            tau=tau,
+            platform_wrench=model.platform_wrench(params, observation, tau),
+            energy=model.energy(params, state),
+            work=work,
+            type_i_margin=health.type_i_margin,
+            type_ii_margin=health.type_ii_margin,
+            working_modes=health.working_modes,
+            assembly_sign=health.assembly_sign,
+            closure=health.closure,
+            status=jnp.where(status != OK, status, health.status),
+        )
+
+    state0 = model.initial_state(params, initial_pose, initial_pose_rate)
+    dtype = state0.position.dtype
+    dt = jnp.asarray(dt, dtype)
+    work0 = jnp.zeros((), dtype)
+    status0 = model.status(params, state0)
+    carry0 = ((state0, work0), status0)
+    starts = jnp.arange(num_steps // save_every) * save_every
+    ((final, _), _), saved = jax.lax.scan(block, carry0, starts)
+    (states, works), statuses = saved
+    first = record(state0, work0, status0, jnp.asarray(0))
+    rest = jax.vmap(record)(states, works, statuses, starts + save_every)
+    samples = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
+    return Trajectory(**samples, final_state=final)
+
+
+simulate = jax.jit(
+    rollout, static_argnames=("num_steps", "save_every", "integrator", "control")
+)
+simulate.__doc__ = "Jitted `rollout`: " + (rollout.__doc__ or "")
+
+
+@functools.partial(jax.jit, static_argnames=("num_steps", "save_every", "integrator", "control"))
+def simulate_batch(
+    model, controller, params, gains, reference, initial_pose, initial_pose_rate, actuation, dt,
+    *, num_steps, save_every=1, integrator="rk4", control="continuous",
+) -> Trajectory:
+    """`rollout` vmapped over a leading batch axis of `params`, `gains`, `reference`,
+    the initial state and `actuation` (all batched; broadcast them first)."""
+    run = functools.partial(
+        rollout, num_steps=num_steps, save_every=save_every, integrator=integrator, control=control
+    )
+    return jax.vmap(run, in_axes=(None, None, 0, 0, 0, 0, 0, 0, None))(
+        model, controller, params, gains, reference, initial_pose, initial_pose_rate, actuation, dt
+    )
