@@ -17,20 +17,27 @@ and `qpos_from_state` / `state_from_qpos` map to and from the project's
 `q = (theta (3), psi (3), X (3))` (`rrr3jax.dynamics.bodies`); the same linear
 map takes `qdot` to `qvel` (`qvel_from_rate`, `rate_from_qvel`).
 
-MuJoCo's equality constraints are soft: the constraint acceleration is driven
-to `aref = -b Jv - k r` by a stiff spring-damper rather than to the exact
-closure acceleration `-(dJ/dt) v`, so the loops open by about
-`timeconst^2 |(dJ/dt) v|`. The defaults below make that spring as stiff as RK4
-at `timestep` keeps stable (`timeconst = timestep / 2`, critically damped,
-with MuJoCo's `refsafe` clamp to `2 timestep` disabled) and the impedance as
-high as MuJoCo allows (0.9999). `tests/test_mujoco.py` measures how closely
-the result follows `ConstrainedModel`.
+MuJoCo's equality constraints are soft: the solver drives the constraint
+acceleration towards `aref = -b Jv - k r` (a spring-damper of time constant
+`timeconst`) with impedance `d`, leaking a fraction `1 - d` of the free
+acceleration. With RK4 at timestep 1e-4 s on canonical-1 (see
+`tests/test_mujoco.py`) the difference from the rigid model grows as
+`timeconst^2` above about 2 timesteps and grows again below, where RK4 no longer
+resolves the constraint's own fast mode (it goes unstable under about 0.4
+timestep); `d` is best at MuJoCo's largest value, 0.9999. Hence the defaults:
+`timeconst = 2 timestep` (MuJoCo's own refsafe floor), critical damping, constant
+`d = 0.9999`. The solver settings matter not: with equality constraints only,
+Newton solves the quadratic problem in one iteration. Over 1 s of canonical-1
+falling through type I and type II singularities the actuated angles then stay
+within 1.5e-8 rad of `ConstrainedModel`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
@@ -39,9 +46,8 @@ from rrr3jax.kinematics.jacobians import distal_rate, joint_rate
 from rrr3jax.params import RobotParams
 
 INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")
-TIMECONST_PER_STEP = 0.5
-"""Default constraint time constant in timesteps: the stiffest RK4 keeps stable
-(a critically damped mode at `-1/timeconst` needs `timestep / timeconst < 2.78`)."""
+TIMECONST_PER_STEP = 2.0
+"""Default constraint time constant in timesteps (see the module docstring)."""
 DEFAULT_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 """Constant impedance at MuJoCo's largest value `mjMAXIMP = 0.9999`."""
 # A body rotating about a principal axis of inertia feels no gyroscopic torque, so the
@@ -55,7 +61,12 @@ for _i in range(3):
     _QPOS_FROM_STATE[2 * _i + 1, 3 + _i] = 1.0
     _QPOS_FROM_STATE[2 * _i + 1, _i] = -1.0
 _QPOS_FROM_STATE[6:, 6:] = np.eye(3)
-_STATE_FROM_QPOS = np.linalg.inv(_QPOS_FROM_STATE)
+_STATE_FROM_QPOS = np.zeros((9, 9))
+for _i in range(3):
+    _STATE_FROM_QPOS[_i, 2 * _i] = 1.0
+    _STATE_FROM_QPOS[3 + _i, 2 * _i] = 1.0  # psi = theta + elbow
+    _STATE_FROM_QPOS[3 + _i, 2 * _i + 1] = 1.0
+_STATE_FROM_QPOS[6:, 6:] = np.eye(3)
 _QPOS_FROM_STATE.setflags(write=False)
 _STATE_FROM_QPOS.setflags(write=False)
 
@@ -107,23 +118,76 @@ def _rod_inertia(izz: float) -> str:
     return _vec([_OUT_OF_PLANE * izz, izz, izz])
 
 
-def assembled_state(params: RobotParams, pose: ArrayLike, pose_rate: ArrayLike):
-    """`(q, qdot)` (9,), (9,) of the configuration at `pose` (3,) moving at `pose_rate` (3,)
-    in the working modes of `params.geometry`, `(theta, psi, X)` ordering.
+@jax.jit
+def _assembly(geometry, pose, pose_rate):
+    ik = inverse_kinematics(geometry, pose)
+    theta_rate = joint_rate(geometry, pose, ik.theta, pose_rate)
+    psi_rate = distal_rate(geometry, pose, ik.theta, pose_rate)
+    q = jnp.concatenate([ik.theta, ik.distal_angle, pose])
+    return q, jnp.concatenate([theta_rate, psi_rate, pose_rate]), ik.status
+
+
+def assembled_state(
+    params: RobotParams, pose: ArrayLike, pose_rate: ArrayLike = (0.0, 0.0, 0.0)
+) -> tuple[np.ndarray, np.ndarray]:
+    """`(q, qdot)` (9,), (9,) in `(theta, psi, X)` ordering of the configuration at `pose`
+    (3,) moving at `pose_rate` (3,), in the working modes of `params.geometry`.
 
     Raises:
       ValueError: where a platform joint is out of reach of its chain.
     """
-    geometry = params.geometry
     pose = np.asarray(pose, dtype=float)
-    pose_rate = np.asarray(pose_rate, dtype=float)
-    ik = inverse_kinematics(geometry, pose)
-    if np.any(np.asarray(ik.status) != REACHED):
-        raise ValueError(f"pose {pose} is out of reach (IK status per chain {ik.status})")
-    theta, psi = np.asarray(ik.theta), np.asarray(ik.distal_angle)
-    theta_rate = np.asarray(joint_rate(geometry, pose, theta, pose_rate))
-    psi_rate = np.asarray(distal_rate(geometry, pose, theta, pose_rate))
-    return np.concatenate([theta, psi, pose]), np.concatenate([theta_rate, psi_rate, pose_rate])
+    q, qdot, status = _assembly(params.geometry, pose, np.asarray(pose_rate, dtype=float))
+    if np.any(np.asarray(status) != REACHED):
+        raise ValueError(f"pose {pose} is out of reach (IK status per chain {status})")
+    return np.asarray(q), np.asarray(qdot)
+
+
+def _chain_xml(params: RobotParams, i: int, radius: float) -> str:
+    """Proximal body hinged at `A_i`, distal body hinged at `B_i`, tip site at `C_i`."""
+    g, m = params.geometry, params.inertia
+    l1, l2 = float(g.proximal_length[i]), float(g.distal_length[i])
+    r1, r2 = float(m.proximal_com[i]) * l1, float(m.distal_com[i]) * l2
+    return f"""
+    <body name="proximal_{i}" pos="{_vec([*np.asarray(g.base[i]), 0.0])}">
+      <joint name="theta_{i}" type="hinge" axis="0 0 1" armature="{_num(m.rotor[i])}"
+             damping="{_num(m.joint_damping[i])}"/>
+      <inertial pos="{_vec([r1, 0, 0])}" mass="{_num(m.proximal_mass[i])}"
+                diaginertia="{_rod_inertia(m.proximal_inertia[i])}"/>
+      <geom type="capsule" fromto="0 0 0 {_vec([l1, 0, 0])}" size="{_num(radius)}"
+            rgba="0.2 0.4 0.8 1"/>
+      <body name="distal_{i}" pos="{_vec([l1, 0, 0])}">
+        <joint name="elbow_{i}" type="hinge" axis="0 0 1"/>
+        <inertial pos="{_vec([r2, 0, 0])}" mass="{_num(m.distal_mass[i])}"
+                  diaginertia="{_rod_inertia(m.distal_inertia[i])}"/>
+        <geom type="capsule" fromto="0 0 0 {_vec([l2, 0, 0])}" size="{_num(radius)}"
+              rgba="0.8 0.5 0.2 1"/>
+        <site name="tip_{i}" pos="{_vec([l2, 0, 0])}"/>
+      </body>
+    </body>"""
+
+
+def _platform_xml(params: RobotParams, radius: float) -> str:
+    """Platform on slide x, slide y, hinge z (qpos = pose), sites at `c_i`."""
+    local = np.asarray(params.geometry.platform, dtype=float)
+    izz = float(params.inertia.platform_inertia)
+    corners = [_vec([*local[i], 0.0, *local[(i + 1) % 3], 0.0]) for i in range(3)]
+    edges = "".join(
+        f'\n      <geom type="capsule" fromto="{c}" size="{_num(radius)}" rgba="0.3 0.7 0.3 1"/>'
+        for c in corners
+    )
+    sites = "".join(
+        f'\n      <site name="platform_{i}" pos="{_vec([*local[i], 0.0])}"/>' for i in range(3)
+    )
+    # A flat plate: the in-plane principal inertias are half of izz.
+    return f"""
+    <body name="platform">
+      <joint name="x" type="slide" axis="1 0 0"/>
+      <joint name="y" type="slide" axis="0 1 0"/>
+      <joint name="phi" type="hinge" axis="0 0 1"/>
+      <inertial pos="0 0 0" mass="{_num(params.inertia.platform_mass)}"
+                diaginertia="{_vec([izz / 2, izz / 2, izz])}"/>{edges}{sites}
+    </body>"""
 
 
 def export_mjcf(
@@ -145,20 +209,22 @@ def export_mjcf(
       pose: (3,) `(x, y, phi)` of the keyframe [m, m, rad], reachable in the working
         modes of `params.geometry`.
       timestep: MuJoCo's step [s].
-      integrator: one of `INTEGRATORS`.
+      integrator: one of `INTEGRATORS`. Only "RK4" follows the rigid model closely
+        (the others are first order: about 3e-4 rad after 1 s of canonical-1's fall).
       constraint_solref: solref of the loop-closure constraints, `(timeconst,
         dampratio)` [s, -] or MuJoCo's direct form `(-stiffness, -damping)`;
-        default `default_solref(timestep)`. The refsafe clamp is disabled, so a
-        timeconst under `2 timestep` is used as given.
+        default `default_solref(timestep)`. MuJoCo's refsafe flag stays on: a
+        positive timeconst under `2 timestep` is raised to it.
       constraint_solimp: solimp of the loop-closure constraints (5 numbers).
       pose_rate: (3,) `(xdot, ydot, phidot)` of the keyframe [m/s, m/s, rad/s].
-      solver_iterations: Newton iterations of MuJoCo's constraint solver.
+      solver_iterations: iterations of MuJoCo's Newton constraint solver (with
+        equality constraints only its problem is quadratic: one iteration solves it).
       solver_tolerance: its tolerance.
 
     Returns:
       The MJCF document. qpos ordering: see the module docstring. One motor per
       actuated hinge, in chain order, `gear = 1`, no control limits: ctrl is the
-      torque `tau_i` [N m].
+      torque `tau_i` [N m]. Contacts are disabled.
 
     Raises:
       ValueError: for an unknown integrator, a malformed solref/solimp, or an
@@ -166,85 +232,38 @@ def export_mjcf(
     """
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
-    solref = default_solref(timestep) if constraint_solref is None else constraint_solref
-    if len(solref) != 2 or len(constraint_solimp) != 5:
+    solref = default_solref(timestep) if constraint_solref is None else tuple(constraint_solref)
+    solimp = tuple(constraint_solimp)
+    if len(solref) != 2 or len(solimp) != 5:
         raise ValueError(
             "constraint_solref needs 2 numbers and constraint_solimp 5 "
-            f"(MuJoCo's formats), got {solref} and {constraint_solimp}"
+            f"(MuJoCo's formats), got {solref} and {solimp}"
         )
-    geometry, inertia = params.geometry, params.inertia
-    base = np.asarray(geometry.base, dtype=float)
-    platform = np.asarray(geometry.platform, dtype=float)
-    l1 = np.asarray(geometry.proximal_length, dtype=float)
-    l2 = np.asarray(geometry.distal_length, dtype=float)
-    r1 = np.asarray(inertia.proximal_com, dtype=float) * l1
-    r2 = np.asarray(inertia.distal_com, dtype=float) * l2
-    gravity = np.asarray(params.gravity, dtype=float)
     q, qdot = assembled_state(params, pose, pose_rate)
-
-    def per_chain(name):
-        return np.asarray(getattr(inertia, name), dtype=float)
-
-    m1, m2 = per_chain("proximal_mass"), per_chain("distal_mass")
-    i1, i2 = per_chain("proximal_inertia"), per_chain("distal_inertia")
-    rotor, damping = per_chain("rotor"), per_chain("joint_damping")
-    platform_mass = float(inertia.platform_mass)
-    platform_inertia = float(inertia.platform_inertia)
-    radius = 0.01 * float(np.max(np.concatenate([l1, l2])))
-
-    chains = []
-    for i in range(3):
-        chains.append(f"""
-    <body name="proximal_{i}" pos="{_vec([*base[i], 0.0])}">
-      <joint name="theta_{i}" type="hinge" axis="0 0 1" armature="{_num(rotor[i])}"
-             damping="{_num(damping[i])}"/>
-      <inertial pos="{_vec([r1[i], 0, 0])}" mass="{_num(m1[i])}"
-                diaginertia="{_rod_inertia(i1[i])}"/>
-      <geom type="capsule" fromto="0 0 0 {_vec([l1[i], 0, 0])}" size="{_num(radius)}"
-            rgba="0.2 0.4 0.8 1"/>
-      <body name="distal_{i}" pos="{_vec([l1[i], 0, 0])}">
-        <joint name="elbow_{i}" type="hinge" axis="0 0 1"/>
-        <inertial pos="{_vec([r2[i], 0, 0])}" mass="{_num(m2[i])}"
-                  diaginertia="{_rod_inertia(i2[i])}"/>
-        <geom type="capsule" fromto="0 0 0 {_vec([l2[i], 0, 0])}" size="{_num(radius)}"
-              rgba="0.8 0.5 0.2 1"/>
-        <site name="tip_{i}" pos="{_vec([l2[i], 0, 0])}"/>
-      </body>
-    </body>""")
-    platform_sites = "".join(
-        f'\n      <site name="platform_{i}" pos="{_vec([*platform[i], 0.0])}"/>' for i in range(3)
-    )
-    platform_geoms = "".join(
-        f'\n      <geom type="capsule" fromto="{_vec([*platform[i], 0.0, *platform[(i + 1) % 3], 0.0])}"'
-        f' size="{_num(radius)}" rgba="0.3 0.7 0.3 1"/>'
-        for i in range(3)
-    )
+    lengths = np.concatenate([params.geometry.proximal_length, params.geometry.distal_length])
+    radius = 0.01 * float(np.max(lengths))  # drawing only: geoms carry no mass, no contact
+    chains = "".join(_chain_xml(params, i, radius) for i in range(3))
     equality = "".join(
         f'\n    <connect name="closure_{i}" site1="tip_{i}" site2="platform_{i}"'
-        f' solref="{_vec(solref)}" solimp="{_vec(constraint_solimp)}"/>'
+        f' solref="{_vec(solref)}" solimp="{_vec(solimp)}"/>'
         for i in range(3)
     )
     motors = "".join(
         f'\n    <motor name="motor_{i}" joint="theta_{i}" gear="1"/>' for i in range(3)
     )
+    gravity = _vec([*np.asarray(params.gravity, dtype=float), 0.0])
+    iterations = int(solver_iterations)
     return f"""<mujoco model="rrr3">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  <option timestep="{_num(timestep)}" integrator="{integrator}" gravity="{_vec([*gravity, 0.0])}"
-          solver="Newton" jacobian="dense" iterations="{int(solver_iterations)}"
-          ls_iterations="{int(solver_iterations)}" tolerance="{_num(solver_tolerance)}">
-    <flag contact="disable" refsafe="disable"/>
+  <option timestep="{_num(timestep)}" integrator="{integrator}" gravity="{gravity}"
+          solver="Newton" jacobian="dense" iterations="{iterations}"
+          ls_iterations="{iterations}" tolerance="{_num(solver_tolerance)}">
+    <flag contact="disable"/>
   </option>
   <default>
     <geom contype="0" conaffinity="0" mass="0"/>
   </default>
-  <worldbody>{"".join(chains)}
-    <body name="platform">
-      <joint name="x" type="slide" axis="1 0 0"/>
-      <joint name="y" type="slide" axis="0 1 0"/>
-      <joint name="phi" type="hinge" axis="0 0 1"/>
-      <inertial pos="0 0 0" mass="{_num(platform_mass)}"
-                diaginertia="{_vec([platform_inertia / 2, platform_inertia / 2, platform_inertia])}"/>{platform_geoms}{platform_sites}
-    </body>
+  <worldbody>{chains}{_platform_xml(params, radius)}
   </worldbody>
   <equality>{equality}
   </equality>

@@ -14,6 +14,10 @@ import sys
 COMMANDS = {
     "kinematics": ("rrr3jax.cli.kinematics", "print the kinematics of a configured robot"),
     "simulate": ("rrr3jax.cli.simulate", "simulate a config and write the result"),
+    "export-mjcf": ("rrr3jax.cli.export_mjcf", "write a MuJoCo model of a configured robot"),
+    "reproduce-paper": ("rrr3jax.cli.reproduce", "reproduce the paper claim by claim"),
+    "animate": ("rrr3jax.cli.animate", "animate a result (GIF, or MP4 with ffmpeg)"),
+    "report": ("rrr3jax.cli.report", "standard figures and summary.md of a result"),
 }
 
 

@@ -1,0 +1,37 @@
+"""`rrr3jax export-mjcf CONFIG --out robot.xml`: a MuJoCo model of the configured robot."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rrr3jax.cli.common import add_config_argument, load
+
+
+def add_arguments(parser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--out", type=Path, required=True, metavar="robot.xml")
+    parser.add_argument(
+        "--timestep",
+        type=float,
+        help="MuJoCo timestep [s] (default: the dt of the config)",
+    )
+    parser.add_argument("--force", action="store_true", help="overwrite an existing file")
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from rrr3jax.mjcf import export_mjcf
+    from rrr3jax.results import check_output_path
+
+    check_output_path(args.out, args.force)
+    config = load(args)
+    timestep = args.timestep if args.timestep is not None else config.simulation.dt
+    if not (np.isfinite(timestep) and timestep > 0):
+        raise ValueError(f"--timestep must be a positive number of seconds, got {timestep}")
+    xml = export_mjcf(
+        config.params, config.initial_pose, timestep=timestep, pose_rate=config.initial_velocity
+    )
+    args.out.write_text(xml)
+    print(f"wrote {args.out} (MuJoCo MJCF, timestep {timestep:g} s, keyframe 'initial')")
+    return 0
