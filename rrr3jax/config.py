@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import tomllib
 from collections.abc import Callable
@@ -321,6 +322,21 @@ def _parse_table(data, fields: dict[str, _Key], prefix: str, base_dir: Path) -> 
     return values
 
 
+@functools.cache
+def _ik_status_function():
+    import jax
+
+    from rrr3jax.kinematics import inverse_kinematics
+
+    # One compiled program instead of dozens of op-by-op dispatches at every load.
+    return jax.jit(jax.vmap(lambda g, p: inverse_kinematics(g, p).status, in_axes=(None, 0)))
+
+
+def _batched_ik_status(geometry, poses):
+    """IK status (n, 3) of poses (n, 3), 0 where every chain reaches."""
+    return _ik_status_function()(geometry, poses)
+
+
 def _check_assembly(params: RobotParams, checks: list[tuple[str, np.ndarray]]) -> None:
     base, platform = np.asarray(params.geometry.base), np.asarray(params.geometry.platform)
     reach = np.asarray(params.geometry.proximal_length + params.geometry.distal_length)
@@ -331,15 +347,7 @@ def _check_assembly(params: RobotParams, checks: list[tuple[str, np.ndarray]]) -
         [c * platform[:, 0] - s * platform[:, 1], s * platform[:, 0] + c * platform[:, 1]], axis=-1
     )
     distance = np.linalg.norm(poses[:, None, :2] + rotated - base, axis=-1)  # (n, 3) |C - A|
-    try:
-        import jax
-
-        from rrr3jax.kinematics import inverse_kinematics
-    except ImportError:  # kinematics not there yet: decide on the distances alone
-        status = (distance > reach) | (distance < gap)
-    else:
-        ik = jax.vmap(inverse_kinematics, in_axes=(None, 0))(params.geometry, poses)
-        status = np.asarray(ik.status)
+    status = np.asarray(_batched_ik_status(params.geometry, poses))
     for (key, pose), row, d in zip(checks, status, distance, strict=True):
         if np.any(row != 0):
             i = int(np.flatnonzero(row)[0])

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rrr3jax.config import Config
+from rrr3jax.config import Config, ConfigError
 from rrr3jax.controllers import (
     PD,
     CircleTrajectory,
@@ -87,9 +87,22 @@ def _joint_target(model, params, pose, dtype):
 
 
 def build_reference(config: Config, model, params, dtype):
-    """The reference of `[controller]`; without a target, hold the initial configuration."""
+    """The reference of `[controller]`; without a target, hold the initial configuration.
+
+    The paper model's coordinates are deviations from its linearization pose (its
+    observed pose is `X - X0`), so its pose set points are given as deviations too.
+    """
     c = config.controller
+    paper = isinstance(model, PaperModel)
+    origin = model.linearization_pose if paper else jnp.zeros(3, dtype)
     if c.trajectory is not None:
+        if paper:
+            where = "" if config.source == "<dict>" else f"{config.source}: "
+            raise ConfigError(
+                f"{where}controller.trajectory: the paper model tracks set points only (its "
+                "coordinates are deviations from model.linearization_pose); use "
+                "controller.target_pose or target_joints, or model.kind = 'full'"
+            )
         tr = c.trajectory
         start = np.array([tr.center[0] + tr.radius, tr.center[1], tr.phi])
         return CircleTrajectory(
@@ -99,13 +112,11 @@ def build_reference(config: Config, model, params, dtype):
             jnp.asarray(tr.phi, dtype),
             _joint_target(model, params, start, dtype),
         )
-    if c.target_pose is not None:
-        pose = jnp.asarray(c.target_pose, dtype)
-        return PoseSetpoint(pose, _joint_target(model, params, pose, dtype))
     if c.target_joints is not None:
         return JointSetpoint(jnp.asarray(c.target_joints, dtype))
-    pose = jnp.asarray(config.initial_pose, dtype)
-    return PoseSetpoint(pose, _joint_target(model, params, pose, dtype))
+    target = c.target_pose if c.target_pose is not None else config.initial_pose
+    pose = jnp.asarray(target, dtype)
+    return PoseSetpoint(pose - origin, _joint_target(model, params, pose, dtype))
 
 
 def build_controller(config: Config, model, dtype):

@@ -110,11 +110,16 @@ def rollout(
     save_every: int = 1,
     integrator: str = "rk4",
     control: str = "continuous",
+    checkpoint: bool = False,
 ) -> Trajectory:
     """Simulates one robot for `num_steps` steps of `dt` [s] from a pose (3,) and twist (3,).
 
-    `num_steps`, `save_every`, `integrator` and `control` are static; every other
-    argument is a pytree of array leaves. Raises `ValueError` for bad structure.
+    `num_steps`, `save_every`, `integrator`, `control` and `checkpoint` are static;
+    every other argument is a pytree of array leaves. `checkpoint=True` makes
+    reverse-mode differentiation keep one state per saved sample and recompute
+    the `save_every` steps between them (`jax.checkpoint` on each block and step):
+    memory grows with the saved samples, not the steps, for about one more
+    forward pass. Raises `ValueError` for bad structure.
     """
     if control not in CONTROL_MODES:
         raise ValueError(f"unknown control mode {control!r}: choose one of {CONTROL_MODES}")
@@ -159,8 +164,12 @@ def rollout(
         return carry, None
 
     def block(carry, first_index):
-        carry, _ = jax.lax.scan(advance, carry, first_index + jnp.arange(save_every))
+        body = jax.checkpoint(advance) if checkpoint else advance
+        carry, _ = jax.lax.scan(body, carry, first_index + jnp.arange(save_every))
         return carry, carry
+
+    if checkpoint:
+        block = jax.checkpoint(block)
 
     def record(state: Phase, work: Array, status: Array, index: Array) -> dict:
         t = index * dt
@@ -201,7 +210,7 @@ def rollout(
 
 
 simulate = jax.jit(
-    rollout, static_argnames=("num_steps", "save_every", "integrator", "control")
+    rollout, static_argnames=("num_steps", "save_every", "integrator", "control", "checkpoint")
 )
 simulate.__doc__ = "Jitted `rollout`: " + (rollout.__doc__ or "")
 

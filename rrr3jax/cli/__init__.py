@@ -18,6 +18,7 @@ COMMANDS = {
     "reproduce-paper": ("rrr3jax.cli.reproduce", "reproduce the paper claim by claim"),
     "animate": ("rrr3jax.cli.animate", "animate a result (GIF, or MP4 with ffmpeg)"),
     "report": ("rrr3jax.cli.report", "standard figures and summary.md of a result"),
+    "sweep": ("rrr3jax.cli.sweep", "sweep parameters and gains, write metrics and heatmaps"),
 }
 
 

@@ -15,7 +15,9 @@ def add_arguments(parser) -> None:
     add_config_argument(parser)
     parser.add_argument("--out", type=Path, required=True, metavar="RESULT.npz")
     parser.add_argument("--csv", type=Path, metavar="RESULT.csv", help="also write a CSV")
-    parser.add_argument("--plot", type=Path, metavar="DIR", help="write PNGs of q, error, tau_q, tau_x")
+    parser.add_argument(
+        "--plot", type=Path, metavar="DIR", help="write PNGs of q, error, tau_q, tau_x"
+    )
     parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
 
 
@@ -32,8 +34,15 @@ def run(args) -> int:
     check_output_path(args.out, args.force)
     if args.csv is not None:
         check_output_path(args.csv, args.force)
-    if args.plot is not None and not args.plot.parent.is_dir():
-        raise ValueError(f"{args.plot}: the folder {args.plot.parent} does not exist")
+    if args.plot is not None:  # checked before anything is written
+        if not args.plot.parent.is_dir():
+            raise ValueError(
+                f"{args.plot}: the folder {args.plot.parent} does not exist; create it first"
+            )
+        if args.plot.exists() and not args.plot.is_dir():
+            raise ValueError(f"{args.plot} exists and is not a folder; give a folder for --plot")
+        if args.plot.is_dir() and any(args.plot.iterdir()) and not args.force:
+            raise ValueError(f"{args.plot} exists and is not empty; pass --force to write into it")
     config = load(args)
     problem = build_problem(config, dtype_of(args))
     start = time.perf_counter()
@@ -56,20 +65,27 @@ def run(args) -> int:
         save_csv(args.csv, arrays)
     if args.plot is not None:
         folder = output_folder(args.plot, args.force)
-        target = np.asarray(problem.reference.joints(problem.params, 0.0).value)
+        desired = jax.jit(jax.vmap(lambda t: problem.reference.joints(problem.params, t).value))
+        target = np.asarray(desired(arrays["t"]))  # (N, 3): trajectories move
         plotting.save_response_figures(
-            folder, arrays["t"], arrays["theta"], target - arrays["theta"], arrays["tau"],
+            folder,
+            arrays["t"],
+            arrays["theta"],
+            target - arrays["theta"],
+            arrays["tau"],
             arrays["platform_wrench"],
         )
     events = _events(arrays)
+    formulation = f", {config.model.formulation}" if config.model.kind == "full" else ""
     print(
         f"simulated {arrays['t'][-1]:g} s ({problem.num_steps} steps, {config.model.kind} model"
-        f"{', ' + config.model.formulation if config.model.kind == 'full' else ''}) in {elapsed:.2f} s "
+        f"{formulation}) in {elapsed:.2f} s "
         f"(compile included); status: {STATUS_NAMES.get(status, status)}"
         + (f" from t = {arrays['t'][stopped[0]]:g} s" if stopped.size else "")
     )
+    drift = np.max(np.abs(arrays["energy"] - arrays["energy"][0] - arrays["work"]))
     print(
-        f"energy drift {np.max(np.abs(arrays['energy'] - arrays['energy'][0] - arrays['work'])):.3g} J, "
+        f"energy drift {drift:.3g} J, "
         f"max closure {np.max(arrays['closure']):.3g} m, "
         f"min type I margin {np.min(arrays['type_i_margin']):.3g}, "
         f"min type II margin {np.min(arrays['type_ii_margin']):.3g}"

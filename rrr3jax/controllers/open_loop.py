@@ -29,7 +29,9 @@ class OpenLoop(NamedTuple):
         return jax.vmap(lambda column: jnp.interp(t, self.times, column), in_axes=1)(self.torques)
 
 
-def read_torque_csv(path: str | Path, duration: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def read_torque_csv(
+    path: str | Path, duration: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Reads a CSV with header `t,tau1,tau2,tau3` into `(times (K,), torques (K, 3))`.
 
     Raises:
@@ -41,6 +43,7 @@ def read_torque_csv(path: str | Path, duration: float | None = None) -> tuple[np
     with path.open(newline="") as f:
         reader = csv.DictReader(f)
         header = [name.strip() for name in (reader.fieldnames or [])]
+        reader.fieldnames = header  # rows keyed by the stripped names, as checked below
         missing = [c for c in TORQUE_COLUMNS if c not in header]
         if missing:
             raise ValueError(

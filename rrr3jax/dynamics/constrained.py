@@ -5,8 +5,9 @@ State `Phase(q, qdot)` with `q = (theta (3), psi (3), X (3))`. At each instant
     [ M    Phi_q^T ] [ qddot   ]   [ Q - h                         ]
     [ Phi_q   0    ] [ -lambda ] = [ -(dPhi_q/dt) qdot - baumgarte ]
 
-solved through the 6x6 Schur complement `Phi_q M^-1 Phi_q^T` (block-diagonal
-`M^-1` in closed form, an unrolled Cholesky). `Phi_q` keeps full rank through
+solved through the 6x6 Schur complement `Phi_q M^-1 Phi_q^T`, built and factored
+in 2x2 blocks, one a chain (block-diagonal `M^-1` in closed form, an unrolled block
+Cholesky; nothing is assembled densely). `Phi_q` keeps full rank through
 type I singularities of a chain and through type II singularities of the
 platform, so the mechanism moves through both as the physical one does, the
 working modes and assembly mode changing on the way. Drift is removed after
@@ -17,6 +18,7 @@ onto `Phi_q qdot = 0` in the metric of `M` (kinetic energy is changed least).
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -25,24 +27,132 @@ from jax import Array
 from rrr3jax.dynamics import bodies, reduced
 from rrr3jax.dynamics.base import CONSTRAINT_SINGULAR, OK, Diagnostics, Observation
 from rrr3jax.dynamics.health import configuration_diagnostics
-from rrr3jax.kinematics.positions import distal_angles
-from rrr3jax.linalg import cholesky_min_pivot, cholesky_solve
 from rrr3jax.kinematics.jacobians import platform_wrench
+from rrr3jax.kinematics.positions import distal_angles
 from rrr3jax.params import RobotParams
 from rrr3jax.phase import Phase
 
 
-def _inverse_mass(params: RobotParams, q: Array) -> Array:
-    """`M^-1` (9, 9) from the 2x2 chain blocks and the platform diagonal."""
+class _Blocks(NamedTuple):
+    """`Phi_q` and `M^-1` by chain, never assembled densely (9x9 scatters compile slowly).
+
+    Attributes:
+      chain: (3, 2, 2) `K_i`, the columns of `(theta_i, psi_i)` in rows `2i, 2i+1` of `Phi_q`.
+      pose: (3, 2, 3) `P_i`, the columns of `(x, y, phi)` in those rows.
+      chain_inverse_mass: (3, 2, 2) inverse of each chain's 2x2 block of `M`.
+      platform_inverse_mass: (3,) `1 / (m_p, m_p, I_zz)`.
+    """
+
+    chain: Array
+    pose: Array
+    chain_inverse_mass: Array
+    platform_inverse_mass: Array
+
+
+def _blocks(params: RobotParams, q: Array) -> _Blocks:
+    jac = bodies.constraint_jacobian(params, q)
     chains, platform = bodies.mass_blocks(params, q)
     det = chains[:, 0, 0] * chains[:, 1, 1] - chains[:, 0, 1] * chains[:, 1, 0]
-    idx = jnp.arange(3)
-    inv = jnp.zeros((9, 9), q.dtype)
-    inv = inv.at[idx, idx].set(chains[:, 1, 1] / det)
-    inv = inv.at[idx + 3, idx + 3].set(chains[:, 0, 0] / det)
-    inv = inv.at[idx, idx + 3].set(-chains[:, 0, 1] / det)
-    inv = inv.at[idx + 3, idx].set(-chains[:, 1, 0] / det)
-    return inv.at[6 + idx, 6 + idx].set(1.0 / platform)
+    adjugate = jnp.stack(
+        [
+            jnp.stack([chains[:, 1, 1], -chains[:, 0, 1]], -1),
+            jnp.stack([-chains[:, 1, 0], chains[:, 0, 0]], -1),
+        ],
+        -2,
+    )
+    return _Blocks(
+        jnp.stack([jac.theta, jac.psi], -1), jac.pose, adjugate / det[:, None, None], 1.0 / platform
+    )
+
+
+def _by_chain(v: Array) -> tuple[Array, Array]:
+    """`v` (9,) -> per-chain pairs `(v_theta_i, v_psi_i)` (3, 2) and the pose part (3,)."""
+    return jnp.stack([v[:3], v[3:6]], -1), v[6:]
+
+
+def _from_chain(chain: Array, pose: Array) -> Array:
+    """Inverse of `_by_chain`: (3, 2) and (3,) -> (9,)."""
+    return jnp.concatenate([chain[:, 0], chain[:, 1], pose])
+
+
+def _jacobian_times(blocks: _Blocks, v: Array) -> Array:
+    """`Phi_q v` (3, 2) for `v` (9,)."""
+    chain, pose = _by_chain(v)
+    return jnp.einsum("cij,cj->ci", blocks.chain, chain) + blocks.pose @ pose
+
+
+def _jacobian_transpose_times(blocks: _Blocks, multipliers: Array) -> Array:
+    """`Phi_q^T mu` (9,) for `mu` (3, 2)."""
+    chain = jnp.einsum("cij,ci->cj", blocks.chain, multipliers)
+    return _from_chain(chain, jnp.einsum("cik,ci->k", blocks.pose, multipliers))
+
+
+def _inverse_mass_times(blocks: _Blocks, f: Array) -> Array:
+    """`M^-1 f` (9,) for `f` (9,)."""
+    chain, pose = _by_chain(f)
+    chain = jnp.einsum("cij,cj->ci", blocks.chain_inverse_mass, chain)
+    return _from_chain(chain, blocks.platform_inverse_mass * pose)
+
+
+def _gram(blocks: _Blocks, chain_metric: Array, platform_metric: Array) -> Array:
+    """`Phi_q W Phi_q^T` (3, 2, 3, 2) for `W = diag(chain_metric (3, 2, 2), platform_metric (3,))`:
+    chain blocks on the diagonal only, the platform coupling every pair of chains."""
+    diagonal = jnp.einsum("cia,cab,cjb->cij", blocks.chain, chain_metric, blocks.chain)
+    coupling = jnp.einsum("cik,k,djk->cidj", blocks.pose, platform_metric, blocks.pose)
+    eye = jnp.eye(3, dtype=diagonal.dtype)
+    return coupling + eye[:, None, :, None] * diagonal[:, :, None, :]
+
+
+def _schur(blocks: _Blocks) -> Array:
+    """`Phi_q M^-1 Phi_q^T` (3, 2, 3, 2)."""
+    return _gram(blocks, blocks.chain_inverse_mass, blocks.platform_inverse_mass)
+
+
+def _inverse_cholesky2(a: Array) -> tuple[Array, Array]:
+    """`(L^-1 (2, 2), diag(L) (2,))` of the Cholesky factor `L` of a 2x2 SPD matrix `a`."""
+    l00 = jnp.sqrt(a[0, 0])
+    l10 = a[1, 0] / l00
+    l11 = jnp.sqrt(a[1, 1] - l10**2)
+    zero = jnp.zeros_like(l00)
+    inverse = jnp.stack([jnp.stack([1.0 / l00, zero]), jnp.stack([-l10 / (l00 * l11), 1.0 / l11])])
+    return inverse, jnp.stack([l00, l11])
+
+
+class _BlockCholesky(NamedTuple):
+    """Cholesky factor `L` of a (3, 2, 3, 2) SPD matrix in 2x2 blocks: the inverses of
+    its diagonal blocks, its blocks below the diagonal, and its diagonal (6,)."""
+
+    inverse_diagonal: tuple[Array, Array, Array]
+    below: tuple[Array, Array, Array]  # L_10, L_20, L_21
+    pivots: Array
+
+
+def _block_cholesky(s: Array) -> _BlockCholesky:
+    """The factor of the scalar Cholesky of the (6, 6) matrix, in 2x2 operations."""
+    g0, d0 = _inverse_cholesky2(s[0, :, 0])
+    l10 = s[1, :, 0] @ g0.T
+    l20 = s[2, :, 0] @ g0.T
+    g1, d1 = _inverse_cholesky2(s[1, :, 1] - l10 @ l10.T)
+    l21 = (s[2, :, 1] - l20 @ l10.T) @ g1.T
+    g2, d2 = _inverse_cholesky2(s[2, :, 2] - l20 @ l20.T - l21 @ l21.T)
+    return _BlockCholesky((g0, g1, g2), (l10, l20, l21), jnp.concatenate([d0, d1, d2]))
+
+
+def _block_solve(s: Array, rhs: Array) -> Array:
+    """Solves `s mu = rhs` for an SPD `s` (3, 2, 3, 2) and `rhs` (3, 2)."""
+    (g0, g1, g2), (l10, l20, l21), _ = _block_cholesky(s)
+    y0 = g0 @ rhs[0]
+    y1 = g1 @ (rhs[1] - l10 @ y0)
+    y2 = g2 @ (rhs[2] - l20 @ y0 - l21 @ y1)
+    x2 = g2.T @ y2
+    x1 = g1.T @ (y1 - l21.T @ x2)
+    x0 = g0.T @ (y0 - l10.T @ x1 - l20.T @ x2)
+    return jnp.stack([x0, x1, x2])
+
+
+def _min_pivot(s: Array) -> Array:
+    """Smallest diagonal entry of the Cholesky factor of `s` (3, 2, 3, 2) (NaN where not SPD)."""
+    return jnp.min(_block_cholesky(s).pivots)
 
 
 @jax.tree_util.register_dataclass
@@ -69,22 +179,21 @@ class ConstrainedModel:
         return Phase(a.q, a.qdot)
 
     def _accelerations(self, params, q, qdot, tau):
-        phi_q = bodies.dense_constraint_jacobian(bodies.constraint_jacobian(params, q))
-        m_inv = _inverse_mass(params, q)
-        free = m_inv @ (
-            bodies.applied_forces(params, q, qdot, tau) - bodies.velocity_forces(params, q, qdot)
+        blocks = _blocks(params, q)
+        free = _inverse_mass_times(
+            blocks,
+            bodies.applied_forces(params, q, qdot, tau) - bodies.velocity_forces(params, q, qdot),
         )
         alpha, beta = self.baumgarte
-        rhs = -bodies.constraint_bias(params, q, qdot).reshape(6) - phi_q @ free
+        rhs = -bodies.constraint_bias(params, q, qdot) - _jacobian_times(blocks, free)
         if alpha or beta:
             rhs = (
                 rhs
-                - 2.0 * alpha * (phi_q @ qdot)
-                - beta**2 * bodies.constraints(params, q).reshape(6)
+                - 2.0 * alpha * _jacobian_times(blocks, qdot)
+                - beta**2 * bodies.constraints(params, q)
             )
-        weighted = m_inv @ phi_q.T  # (9, 6)
-        multipliers = cholesky_solve(phi_q @ weighted, rhs)
-        return free + weighted @ multipliers
+        multipliers = _block_solve(_schur(blocks), rhs)
+        return free + _inverse_mass_times(blocks, _jacobian_transpose_times(blocks, multipliers))
 
     def vector_field(self, params: RobotParams, state: Phase, tau: Array) -> Phase:
         return Phase(
@@ -101,22 +210,22 @@ class ConstrainedModel:
 
     def project(self, params: RobotParams, state: Phase) -> Phase:
         q, qdot = state
+        identity = jnp.broadcast_to(jnp.eye(2, dtype=q.dtype), (3, 2, 2))
+        ones = jnp.ones(3, q.dtype)
 
         def newton(_, q):
-            phi_q = bodies.dense_constraint_jacobian(bodies.constraint_jacobian(params, q))
-            step = cholesky_solve(phi_q @ phi_q.T, bodies.constraints(params, q).reshape(6))
-            return q - phi_q.T @ step
+            blocks = _blocks(params, q)
+            step = _block_solve(_gram(blocks, identity, ones), bodies.constraints(params, q))
+            return q - _jacobian_transpose_times(blocks, step)
 
         q = jax.lax.fori_loop(0, self.projection_iterations, newton, q)
-        phi_q = bodies.dense_constraint_jacobian(bodies.constraint_jacobian(params, q))
-        weighted = _inverse_mass(params, q) @ phi_q.T
-        qdot = qdot - weighted @ cholesky_solve(phi_q @ weighted, phi_q @ qdot)
+        blocks = _blocks(params, q)
+        multipliers = _block_solve(_schur(blocks), _jacobian_times(blocks, qdot))
+        qdot = qdot - _inverse_mass_times(blocks, _jacobian_transpose_times(blocks, multipliers))
         return Phase(q, qdot)
 
     def status(self, params: RobotParams, state: Phase) -> Array:
-        q = state.position
-        phi_q = bodies.dense_constraint_jacobian(bodies.constraint_jacobian(params, q))
-        pivot = cholesky_min_pivot(phi_q @ _inverse_mass(params, q) @ phi_q.T)
+        pivot = _min_pivot(_schur(_blocks(params, state.position)))
         return jnp.where(pivot > self.pivot_threshold, OK, CONSTRAINT_SINGULAR).astype(jnp.int32)
 
     def diagnostics(self, params: RobotParams, state: Phase) -> Diagnostics:

@@ -22,8 +22,10 @@ from jax import Array
 
 from rrr3jax.dynamics import bodies
 from rrr3jax.kinematics.ik import inverse_kinematics
+from rrr3jax.kinematics.positions import platform_joints
 from rrr3jax.linalg import solve3
-from rrr3jax.params import RobotParams
+from rrr3jax.params import Geometry, RobotParams
+from rrr3jax.safe_math import safe_atan2
 
 
 class TaskTerms(NamedTuple):
@@ -119,11 +121,32 @@ class Assembled(NamedTuple):
     ik_status: Array
 
 
+def branch_shift(geometry: Geometry, pose: Array) -> Array:
+    """Multiples of `2 pi` (3,) that put each chain's heading `A_i -> C_i` within `pi` of the
+    heading `A_i -> ` base centroid.
+
+    `inverse_kinematics` measures headings in `(-pi, pi]`, so its angles jump by
+    `2 pi` where a platform joint crosses the ray pointing along `-x` from its base
+    joint, inside the workspace for some chains (for canonical-1, chain 1 when `C_1`
+    drops below the base line). Cutting instead along the ray pointing away from the
+    base centroid, out of the way of ordinary motion, keeps the angles of the task
+    model continuous; at poses whose headings are within `pi` of those directions
+    (canonical-1's home) nothing changes.
+    """
+    to_platform = platform_joints(geometry, pose) - geometry.base
+    to_center = jnp.mean(geometry.base, 0) - geometry.base
+    heading = safe_atan2(to_platform[:, 1], to_platform[:, 0])
+    center = safe_atan2(to_center[:, 1], to_center[:, 0])
+    return 2.0 * jnp.pi * jax.lax.stop_gradient(jnp.round((center - heading) / (2.0 * jnp.pi)))
+
+
 def assemble(params: RobotParams, pose: Array, pose_rate: Array) -> Assembled:
     """Joint angles and rates of every link for a pose (3,) and twist (3,), in the
-    working modes of `params.geometry`."""
+    working modes of `params.geometry` (angles on the branch of `branch_shift`)."""
     ik = inverse_kinematics(params.geometry, pose)
-    terms = task_terms(params, ik.theta, ik.distal_angle, pose, pose_rate)
-    q = jnp.concatenate([ik.theta, ik.distal_angle, pose])
+    shift = branch_shift(params.geometry, pose)
+    theta, psi = ik.theta + shift, ik.distal_angle + shift
+    terms = task_terms(params, theta, psi, pose, pose_rate)
+    q = jnp.concatenate([theta, psi, pose])
     qdot = jnp.concatenate([terms.chain_rates[:, 0], terms.chain_rates[:, 1], pose_rate])
     return Assembled(q, qdot, terms, ik.status)

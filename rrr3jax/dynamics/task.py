@@ -31,10 +31,16 @@ class TaskModel:
 
     Attributes:
       type_i_threshold: type I margin `min |sin(psi_i - theta_i)|` below which the
-        state is reported `TYPE_I_SINGULAR` (static).
+        state is reported `TYPE_I_SINGULAR` (static). Near a type I singularity the
+        pose is a poor coordinate (the chain rates grow as 1/margin and a fixed-step
+        integrator's error much faster): on canonical-1's free fall with RK4 at
+        dt = 1e-4 s the energy error reaches 4e-9 J at margin 0.1, 6e-8 J at 0.05 and
+        5e-4 J at 0.005, and a step of dt = 1e-3 s jumps from 0.02 past the
+        singularity (`NOT_ASSEMBLED`). Hence 0.1 (an elbow 5.7 degrees from stretched
+        or folded); use `ConstrainedModel` to go closer or through.
     """
 
-    type_i_threshold: float = dataclasses.field(default=1e-3, metadata=dict(static=True))
+    type_i_threshold: float = dataclasses.field(default=0.1, metadata=dict(static=True))
 
     def initial_state(self, params: RobotParams, pose: Array, pose_rate: Array) -> Phase:
         return Phase(jnp.asarray(pose), jnp.asarray(pose_rate))

@@ -7,8 +7,16 @@ position `p` for each orientation `phi`; substituting back gives one smooth
 scalar equation `F(phi) = 0` (a trigonometric polynomial). Its real roots are
 bracketed by sign changes on a dense periodic grid, refined by bisection on
 `F`, and polished by Newton on the full closure equations; each returned pose
-is verified to close every chain. Roots closer than the grid spacing (a
-near-tangency, i.e. close to a type II singularity) can be missed.
+is verified to close every chain.
+
+Two roots inside one grid cell leave no sign change on the grid. That happens
+near a type II singularity, and also far from one: where the three circle
+centres `B_i - R(phi) c_i` are nearly collinear, two modes mirrored about that
+line have nearly the same `phi` (while `p` moves fast with `phi`). So each
+local extremum of `F` that points towards zero between grid points is located
+by golden-section search, and where `F` crosses zero there it gives two more
+brackets. Only roots closer together than rounding resolves (a numerically
+double root) can still be missed.
 """
 
 from __future__ import annotations
@@ -58,6 +66,21 @@ def _position_and_residual(geometry: Geometry, b: Array, phi: Array):
     return p_scaled / det, f
 
 
+def _golden_section_min(f, lo, hi, iterations: int = 60):
+    """Local minimizer of a scalar `f` on `[lo, hi]` and its value."""
+    ratio = 0.5 * (jnp.sqrt(5.0) - 1.0)
+
+    def step(_, carry):
+        lo, hi = carry
+        left, right = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
+        go_left = f(left) < f(right)
+        return jnp.where(go_left, lo, left), jnp.where(go_left, right, hi)
+
+    lo, hi = jax.lax.fori_loop(0, iterations, step, (lo, hi))
+    x = 0.5 * (lo + hi)
+    return x, f(x)
+
+
 def assembly_modes(
     geometry: Geometry, theta: Array, grid_size: int = 2048, tolerance: float = 1e-10
 ) -> AssemblyModes:
@@ -65,18 +88,42 @@ def assembly_modes(
     b = elbows(geometry, theta)
     residual_of = lambda phi: _position_and_residual(geometry, b, phi)[1]  # noqa: E731
     grid = jnp.linspace(-jnp.pi, jnp.pi, grid_size + 1)[:-1]
-    values = jax.vmap(residual_of)(grid)
-    following = jnp.roll(values, -1)
-    brackets = jnp.sign(values) * jnp.sign(following) <= 0.0
-    # At most 6 real roots exist; keep the first 6 brackets in grid order.
-    order = jnp.argsort(~brackets, stable=True)[:MAX_ASSEMBLY_MODES]
-    has_bracket = brackets[order]
     spacing = 2.0 * jnp.pi / grid_size
+    values = jax.vmap(residual_of)(grid)
+    previous, following = jnp.roll(values, 1), jnp.roll(values, -1)
 
-    def refine(index):
-        lo, hi = grid[index], grid[index] + spacing
-        f_lo = values[index]
+    # Brackets from sign changes between neighbours: [grid_k, grid_k + spacing].
+    crossing = jnp.sign(values) * jnp.sign(following) <= 0.0
+    lo_cross, f_lo_cross = grid, values
+    hi_cross = grid + spacing
 
+    # Brackets from dips: at a grid point where |F| is locally smallest and F keeps its
+    # sign on both sides, F has an extremum within one cell; where that extremum has the
+    # other sign, there is a root on each side of it.
+    same_sign = (jnp.sign(previous) == jnp.sign(values)) & (jnp.sign(values) == jnp.sign(following))
+    dip = (
+        same_sign & (jnp.abs(values) <= jnp.abs(previous)) & (jnp.abs(values) <= jnp.abs(following))
+    )
+    # F is a trigonometric polynomial of degree 3 (so at most 6 roots, 6 extrema): 8
+    # candidates leave room.
+    dip_index = jnp.argsort(~dip, stable=True)[:8]
+
+    def extremum(index):
+        sign = jnp.sign(values[index])
+        lo, hi = grid[index] - spacing, grid[index] + spacing
+        phi, sf = _golden_section_min(lambda x: sign * residual_of(x), lo, hi)
+        return lo, phi, hi, dip[index] & (sf < 0.0), sign * sf
+
+    dip_lo, dip_phi, dip_hi, dip_crosses, dip_value = jax.vmap(extremum)(dip_index)
+    lows = jnp.concatenate([lo_cross, dip_lo, dip_phi])
+    highs = jnp.concatenate([hi_cross, dip_phi, dip_hi])
+    f_lows = jnp.concatenate([f_lo_cross, previous[dip_index], dip_value])
+    has_bracket = jnp.concatenate([crossing, dip_crosses, dip_crosses])
+    # At most 6 real roots exist; keep the first 6 brackets.
+    order = jnp.argsort(~has_bracket, stable=True)[:MAX_ASSEMBLY_MODES]
+    has_bracket = has_bracket[order]
+
+    def refine(lo, hi, f_lo):
         def bisect(_, carry):
             lo, hi, f_lo = carry
             mid = 0.5 * (lo + hi)
@@ -90,12 +137,15 @@ def assembly_modes(
         guess = jnp.concatenate([position, phi[None]])
         return forward_kinematics(geometry, theta, guess, tolerance=tolerance)
 
-    solutions = jax.vmap(refine)(order)
+    solutions = jax.vmap(refine)(lows[order], highs[order], f_lows[order])
     phi = jnp.remainder(solutions.pose[:, 2] + jnp.pi, 2.0 * jnp.pi) - jnp.pi
     poses = solutions.pose.at[:, 2].set(phi)
     valid = has_bracket & (solutions.status == 0)
-    # Two brackets polished onto one pose (possible beside a tangency) count once.
-    gap = jnp.max(jnp.abs(poses[:, None, :] - poses[None, :, :]), -1)
+    # Two brackets polished onto one pose (possible beside a tangency) count once;
+    # orientations are compared modulo 2 pi (a pose at -pi is one at pi).
+    difference = poses[:, None, :] - poses[None, :, :]
+    turn = jnp.remainder(difference[..., 2] + jnp.pi, 2.0 * jnp.pi) - jnp.pi
+    gap = jnp.maximum(jnp.max(jnp.abs(difference[..., :2]), -1), jnp.abs(turn))
     earlier = jnp.tril(jnp.ones((MAX_ASSEMBLY_MODES,) * 2, bool), -1)
     duplicate = jnp.any((gap < 1e-8) & earlier & valid[None, :], axis=1)
     valid = valid & ~duplicate

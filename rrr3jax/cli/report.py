@@ -1,0 +1,40 @@
+"""`rrr3jax report RESULT.npz --out DIR`: standard figures and a one-page summary.md."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def add_selection_arguments(parser) -> None:
+    """`--element K` / `--grid`: which trajectories of a batched result to show."""
+    choice = parser.add_mutually_exclusive_group()
+    choice.add_argument("--element", type=int, metavar="K", help="element K of a batched result")
+    choice.add_argument(
+        "--grid", action="store_true", help="up to 16 elements of a batched result together"
+    )
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("result", type=Path, help="a result of rrr3jax simulate (npz)")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    add_selection_arguments(parser)
+    parser.add_argument("--force", action="store_true", help="write into a non-empty folder")
+
+
+def run(args) -> int:
+    from rrr3jax.cli.common import output_folder
+    from rrr3jax.report import choose_elements, load_result, write_report
+
+    if not args.out.parent.is_dir():
+        raise ValueError(
+            f"{args.out}: the folder {args.out.parent} does not exist; create it first"
+        )
+    if args.out.exists() and not args.out.is_dir():
+        raise ValueError(f"{args.out} exists and is not a folder; give a folder for --out")
+    result = load_result(args.result)
+    elements = choose_elements(result, args.element, args.grid)
+    folder = output_folder(args.out, args.force)
+    paths = write_report(folder, result, elements)
+    shown = f" (elements {', '.join(map(str, elements))})" if result.batch_size else ""
+    print(f"wrote {len(paths)} files to {folder}{shown}: {', '.join(p.name for p in paths)}")
+    return 0

@@ -1,0 +1,453 @@
+"""`rrr3jax sweep CONFIG --grid kp=0.1:100:64:log --grid kd=0.01:10:64:log --out DIR`.
+
+Simulates a grid (or `--samples FILE.csv`) of variations of a config and writes
+per element only its response metrics: `DIR/metrics.npz` and `DIR/metrics.csv`,
+heatmaps `DIR/heatmap_<metric>.png` for two-dimensional grids, and a summary
+with the best element. Chunks are written as they finish
+(`DIR/chunks/chunk_00003.npz`, listed by the manifest `DIR/sweep.json`, which
+holds a hash of the config and the grid), so `--resume` continues an
+interrupted sweep; a folder of another sweep is refused.
+
+Grid axes: `NAME=START:STOP:COUNT[:lin|log]` or `NAME=V1,V2,...`; names are
+those of `rrr3jax.sweep` (`kp`, `gains.kd[0]`, `inertia.platform_mass`, ...).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from rrr3jax.cli.common import add_config_argument, dtype_of, load
+
+FORMAT = "rrr3jax-sweep"
+FORMAT_VERSION = 1
+HEATMAP_METRICS = ("settling_time", "overshoot", "iae", "status")
+_MAXIMIZED = ("min_type_i_margin", "min_type_ii_margin")
+
+
+def add_arguments(parser) -> None:
+    from rrr3jax.metrics import METRIC_NAMES
+
+    add_config_argument(parser)
+    parser.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="NAME=SPEC",
+        help="a grid axis, NAME=START:STOP:COUNT[:lin|log] or NAME=V1,V2,... (repeat for more)",
+    )
+    parser.add_argument(
+        "--samples", type=Path, metavar="FILE.csv", help="explicit samples: a header of names"
+    )
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    parser.add_argument(
+        "--best",
+        default="settling_time",
+        choices=[m for m in METRIC_NAMES if m != "status"],
+        help="metric of the best element (failed elements ignored; default settling_time)",
+    )
+    parser.add_argument("--chunk-size", type=int, help="elements per compiled call")
+    parser.add_argument("--memory-limit", type=float, metavar="MIB", help="memory per device")
+    parser.add_argument(
+        "--keep", default="", metavar="FIELDS", help="trajectory fields to keep, e.g. theta,tau"
+    )
+    parser.add_argument("--keep-every", type=int, default=1, help="keep every n-th sample")
+    parser.add_argument("--resume", action="store_true", help="continue the sweep in DIR")
+    parser.add_argument("--force", action="store_true", help="write into a non-empty DIR")
+    parser.add_argument("--coordinator", metavar="HOST:PORT", help="jax.distributed coordinator")
+    parser.add_argument("--num-processes", type=int, help="processes of a distributed sweep")
+    parser.add_argument("--process-id", type=int, help="this process's index")
+
+
+def parse_axis(text: str) -> tuple[str, np.ndarray]:
+    """`NAME=START:STOP:COUNT[:lin|log]` or `NAME=V1,V2,...` -> (name, values)."""
+    usage = "expected NAME=START:STOP:COUNT[:lin|log] or NAME=V1,V2,..."
+    name, sep, spec = text.partition("=")
+    if not sep or not name.strip() or not spec.strip():
+        raise ValueError(f"--grid {text!r}: {usage}")
+    name = name.strip()
+    try:
+        if ":" not in spec:
+            return name, np.array([float(v) for v in spec.split(",")])
+        parts = spec.split(":")
+        if len(parts) not in (3, 4):
+            raise ValueError
+        start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+        scale = parts[3].strip() if len(parts) == 4 else "lin"
+    except ValueError:
+        raise ValueError(f"--grid {text!r}: {usage}") from None
+    if count < 1:
+        raise ValueError(f"--grid {text!r}: empty grid (count {count}); give a count >= 1")
+    if not (np.isfinite(start) and np.isfinite(stop)):
+        raise ValueError(f"--grid {text!r}: start and stop must be finite numbers")
+    if scale == "lin":
+        return name, np.linspace(start, stop, count)
+    if scale != "log":
+        raise ValueError(f"--grid {text!r}: scale {scale!r} is not lin or log")
+    if start <= 0 or stop <= 0:
+        raise ValueError(f"--grid {text!r}: a log axis needs start and stop > 0")
+    return name, np.geomspace(start, stop, count)
+
+
+def read_samples(path: Path) -> dict[str, np.ndarray]:
+    """Columns of a CSV of samples: a header of names, one row of numbers per element."""
+    try:
+        with open(path, newline="") as file:
+            rows = [row for row in csv.reader(file) if row and any(c.strip() for c in row)]
+    except OSError as error:
+        raise ValueError(f"{path}: cannot read the samples ({error.strerror})") from None
+    if len(rows) < 2:
+        raise ValueError(f"{path}: expected a header of names and at least one row of samples")
+    names = [n.strip() for n in rows[0]]
+    try:
+        table = np.array([[float(v) for v in row] for row in rows[1:]])
+    except ValueError:
+        raise ValueError(f"{path}: every sample must be a row of numbers, one per name") from None
+    if table.shape[1] != len(names):
+        raise ValueError(f"{path}: {len(names)} names in the header, but rows of {table.shape[1]}")
+    return {name: table[:, k] for k, name in enumerate(names)}
+
+
+def sweep_hash(config, batch, options: dict) -> str:
+    """SHA-256 of what decides the results: the config, the batch and the options."""
+    from rrr3jax.config import config_to_dict
+
+    document = dict(
+        config=config_to_dict(config),
+        kind=batch.kind,
+        names=list(batch.names),
+        values=[v.tolist() for v in batch.values],
+        options=options,
+    )
+    text = json.dumps(document, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _atomic(path: Path, write) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _write_json(path: Path, data: dict) -> None:
+    _atomic(path, lambda tmp: Path(tmp).write_text(json.dumps(data, indent=2) + "\n"))
+
+
+def _write_npz(path: Path, arrays: dict) -> None:
+    def write(tmp):
+        with open(tmp, "wb") as file:
+            np.savez(file, **arrays)
+
+    _atomic(path, write)
+
+
+def _write_csv(path, columns: dict[str, np.ndarray]) -> None:
+    table = np.stack([np.asarray(v, float) for v in columns.values()], 1)
+    with open(path, "w", newline="") as file:
+        out = csv.writer(file)
+        out.writerow(columns)
+        out.writerows([[f"{x:.17g}" for x in row] for row in table])
+
+
+def chunk_path(folder: Path, index: int) -> Path:
+    """Where chunk `index` of a sweep in `folder` is written."""
+    return folder / "chunks" / f"chunk_{index:05d}.npz"
+
+
+def _write_chunk(folder: Path, chunk, digest: str) -> None:
+    arrays = dict(start=chunk.start, stop=chunk.stop, hash=np.array(digest))
+    arrays |= {f"metric.{k}": v for k, v in chunk.metrics.items()}
+    arrays |= {f"trajectory.{k}": v for k, v in chunk.trajectories.items()}
+    _write_npz(chunk_path(folder, chunk.index), arrays)
+
+
+def _read_chunk(folder: Path, index: int, digest: str, start: int, stop: int):
+    """`(metrics, trajectories)` of a finished chunk, or None if absent or not this sweep's."""
+    try:
+        with np.load(chunk_path(folder, index), allow_pickle=False) as data:
+            if str(data["hash"]) != digest or (int(data["start"]), int(data["stop"])) != (
+                start,
+                stop,
+            ):
+                return None
+            pick = lambda prefix: {  # noqa: E731
+                k.removeprefix(prefix): data[k] for k in data.files if k.startswith(prefix)
+            }
+            return pick("metric."), pick("trajectory.")
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def _progress(done: int, total: int, seconds: float, computed: int) -> str:
+    fraction = done / total
+    bar = "#" * round(20 * fraction) + "." * (20 - round(20 * fraction))
+    eta = seconds / computed * (total - done) if computed else 0.0
+    return f"chunk {done}/{total} [{bar}] {100 * fraction:3.0f}%  eta {eta:.0f} s"
+
+
+def _log_spaced(values: np.ndarray) -> bool:
+    return (
+        len(values) > 2
+        and np.all(values > 0)
+        and np.allclose(np.diff(np.log(values)), np.log(values[1] / values[0]))
+    )
+
+
+def _edges(values: np.ndarray, log: bool) -> np.ndarray:
+    v = np.log(values) if log else values.astype(float)
+    if len(v) == 1:
+        edges = np.array([v[0] - 0.5, v[0] + 0.5])
+    else:
+        middle = 0.5 * (v[1:] + v[:-1])
+        edges = np.concatenate([[2 * v[0] - middle[0]], middle, [2 * v[-1] - middle[-1]]])
+    return np.exp(edges) if log else edges
+
+
+def save_heatmaps(folder: Path, result, metrics=HEATMAP_METRICS) -> list[Path]:
+    """PNG heatmaps of `metrics` over a two-dimensional grid of scalars (none otherwise)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+
+    from rrr3jax.dynamics.base import STATUS_NAMES
+    from rrr3jax.metrics import METRIC_UNITS
+
+    batch = result.batch
+    if batch.kind != "grid" or len(batch.names) != 2 or any(v.ndim != 1 for v in batch.values):
+        return []
+    (xname, yname), (xs, ys) = result.leaves, batch.values
+    xlog, ylog = _log_spaced(xs), _log_spaced(ys)
+    paths = []
+    for metric in metrics:
+        values = result.on_grid(metric).astype(float).T  # rows: y (the second name)
+        fig, ax = plt.subplots(figsize=(6, 4.8), layout="constrained")
+        if metric == "status":
+            codes = sorted(STATUS_NAMES)
+            cmap = ListedColormap(plt.get_cmap("tab10").colors[: len(codes)])
+            norm = BoundaryNorm(np.arange(len(codes) + 1) - 0.5, len(codes))
+            mesh = ax.pcolormesh(_edges(xs, xlog), _edges(ys, ylog), values, cmap=cmap, norm=norm)
+            bar = fig.colorbar(mesh, ax=ax, ticks=codes)
+            bar.ax.set_yticklabels([STATUS_NAMES[c] for c in codes])
+        else:
+            shown = np.ma.masked_invalid(values)
+            cmap = plt.get_cmap("viridis").with_extremes(bad="0.8")
+            mesh = ax.pcolormesh(_edges(xs, xlog), _edges(ys, ylog), shown, cmap=cmap)
+            fig.colorbar(mesh, ax=ax, label=f"{metric} [{METRIC_UNITS[metric]}]")
+            if np.any(~np.isfinite(values)):
+                ax.set_title(f"{metric} (grey: not reached or undefined)", fontsize=9)
+        ax.set_xscale("log" if xlog else "linear")
+        ax.set_yscale("log" if ylog else "linear")
+        ax.set_xlabel(xname)
+        ax.set_ylabel(yname)
+        path = folder / f"heatmap_{metric}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def _batch_of(args):
+    from rrr3jax.sweep import grid, samples
+
+    if bool(args.grid) == (args.samples is not None):
+        raise ValueError("give either --grid NAME=SPEC (one or more) or --samples FILE.csv")
+    if args.samples is not None:
+        return samples(read_samples(args.samples))
+    axes = dict(parse_axis(text) for text in args.grid)
+    if len(axes) < len(args.grid):
+        raise ValueError("a --grid name is given twice; give each axis once")
+    return grid(axes)
+
+
+def _summary(result, best: str, status_names) -> list[str]:
+    metrics = result.metrics
+    size = result.batch.size
+    elements_steps = size * result.steps_per_element
+    lines = [
+        f"swept {size} elements ({' x '.join(map(str, result.batch.shape))}: "
+        f"{', '.join(result.leaves)}) in {result.num_chunks} chunks of {result.chunk_size} on "
+        f"{result.num_devices} device(s)",
+    ]
+    if result.run_seconds > 0:
+        rate = result.computed.sum() * result.steps_per_element / result.run_seconds
+        lines.append(
+            f"compile {result.compile_seconds:.2f} s, run {result.run_seconds:.2f} s "
+            f"({rate:.3g} robot-steps/s; {elements_steps} steps in all)"
+        )
+    codes, counts = np.unique(metrics["status"], return_counts=True)
+    lines.append(
+        "status: "
+        + ", ".join(
+            f"{status_names.get(int(c), str(int(c)))} {n}"
+            for c, n in zip(codes, counts, strict=True)
+        )
+    )
+    index = result.best(best, maximize=best in _MAXIMIZED)
+    if index is None:
+        lines.append(f"best {best}: no element with status ok and a finite {best}")
+        return lines
+    columns = result.columns()
+    at = ", ".join(f"{n} = {columns[n][index]:.6g}" for n in columns if n not in metrics)
+    lines.append(f"best {best} = {metrics[best][index]:.6g} at element {index} ({at})")
+    lines.append(
+        "  "
+        + ", ".join(f"{m} = {metrics[m][index]:.4g}" for m in metrics if m not in (best, "status"))
+    )
+    return lines
+
+
+def run(args) -> int:
+    import dataclasses
+
+    import jax
+
+    if args.coordinator is not None:
+        jax.distributed.initialize(
+            coordinator_address=args.coordinator,
+            num_processes=args.num_processes,
+            process_id=args.process_id,
+        )
+    from rrr3jax.cli.common import output_folder
+    from rrr3jax.dynamics.base import STATUS_NAMES
+    from rrr3jax.problem import build_problem
+    from rrr3jax.sweep import plan, sweep
+
+    writer = jax.process_index() == 0
+    batch = _batch_of(args)
+    keep = tuple(k.strip() for k in args.keep.split(",") if k.strip())
+    config = load(args)
+    problem = build_problem(config, dtype_of(args))
+    options = dict(keep=keep, keep_every=args.keep_every, float32=bool(args.float32))
+    digest = sweep_hash(config, batch, options)
+    folder = Path(args.out)
+    manifest_path = folder / "sweep.json"
+    chunk_size = args.chunk_size
+    if args.resume:
+        if not manifest_path.is_file():
+            raise ValueError(f"{folder}: no sweep.json to resume; run without --resume")
+        manifest = json.loads(manifest_path.read_text())
+        if manifest.get("format") != FORMAT or manifest.get("hash") != digest:
+            raise ValueError(
+                f"{folder} holds a different sweep (config, grid or options differ: hash "
+                f"{str(manifest.get('hash'))[:12]} != {digest[:12]}); use another --out or "
+                "run the same command as before"
+            )
+        if chunk_size is not None and chunk_size != manifest["chunk_size"]:
+            raise ValueError(
+                f"--chunk-size {chunk_size} differs from the resumed sweep's "
+                f"{manifest['chunk_size']}; drop --chunk-size"
+            )
+        chunk_size = manifest["chunk_size"]
+    limit = None if args.memory_limit is None else int(args.memory_limit * 2**20)
+    setup = plan(
+        problem,
+        batch,
+        chunk_size=chunk_size,
+        memory_limit=limit,
+        keep=keep,
+        keep_every=args.keep_every,
+    )
+    size, chunk_size = batch.size, setup.chunk_size
+    bounds = [(c * chunk_size, min((c + 1) * chunk_size, size)) for c in range(setup.num_chunks)]
+    finished = {}
+    if args.resume:
+        for c, (start, stop) in enumerate(bounds):
+            if (data := _read_chunk(folder, c, digest, start, stop)) is not None:
+                finished[c] = data
+    elif writer:
+        output_folder(folder, args.force)
+        for old in (folder / "chunks").glob("chunk_*.npz"):
+            old.unlink()  # of a sweep --force replaces
+    if writer:
+        (folder / "chunks").mkdir(exist_ok=True)
+        manifest = dict(
+            format=FORMAT,
+            format_version=FORMAT_VERSION,
+            hash=digest,
+            config=str(config.source),
+            names=list(batch.names),
+            leaves=[leaf.name for leaf in setup.leaves],
+            kind=batch.kind,
+            shape=list(batch.shape),
+            size=size,
+            chunk_size=chunk_size,
+            num_chunks=setup.num_chunks,
+            options=options,
+            status="running",
+        )
+        _write_json(manifest_path, manifest)
+    total = setup.num_chunks
+    state = dict(done=len(finished), computed=0, seconds=0.0)
+    if finished and writer:
+        print(f"resuming: {len(finished)} of {total} chunks already done", file=sys.stderr)
+    if writer and len(finished) < total:
+        print(
+            f"compiling one program for chunks of {chunk_size} on {len(setup.devices)} device(s)",
+            file=sys.stderr,
+        )
+
+    def on_chunk(chunk):
+        state["done"] += 1
+        state["computed"] += 1
+        state["seconds"] += chunk.seconds
+        if writer:
+            _write_chunk(folder, chunk, digest)
+            print(
+                _progress(state["done"], total, state["seconds"], state["computed"]),
+                file=sys.stderr,
+                flush=True,
+            )
+
+    result = sweep(
+        problem,
+        batch,
+        chunk_size=chunk_size,
+        memory_limit=limit,
+        keep=keep,
+        keep_every=args.keep_every,
+        skip_chunks=finished,
+        on_chunk=on_chunk,
+    )
+    metrics = {k: v.copy() for k, v in result.metrics.items()}
+    trajectories = {k: v.copy() for k, v in result.trajectories.items()}
+    for c, (values, kept) in finished.items():
+        start, stop = bounds[c]
+        for k, v in values.items():
+            metrics[k][start:stop] = v
+        for k, v in kept.items():
+            if k not in trajectories:
+                trajectories[k] = np.zeros((size, *v.shape[1:]), v.dtype)
+            trajectories[k][start:stop] = v
+    result = dataclasses.replace(
+        result, metrics=metrics, trajectories=trajectories, computed=np.ones(size, bool)
+    )
+    if not writer:
+        return 0
+    columns = result.columns()
+    meta = json.dumps(dict(manifest, status="complete"))
+    _write_npz(folder / "metrics.npz", columns | dict(metadata=np.array(meta)))
+    _atomic(folder / "metrics.csv", lambda tmp: _write_csv(tmp, columns))
+    written = [folder / "metrics.npz", folder / "metrics.csv"]
+    if trajectories:
+        _write_npz(folder / "trajectories.npz", trajectories)
+        written.append(folder / "trajectories.npz")
+    written += save_heatmaps(folder, result)
+    _write_json(manifest_path, dict(manifest, status="complete"))
+    for line in _summary(result, args.best, STATUS_NAMES):
+        print(line)
+    print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0

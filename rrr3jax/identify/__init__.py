@@ -1,0 +1,40 @@
+"""Identification of the inertial parameters of the 3RRR from trajectories.
+
+Three estimators on one measured (or simulated) trajectory: linear least
+squares on the regressor of the inverse dynamics (the baseline, with the
+identifiable base parameters), equation error (the inverse dynamics against
+the measured torques) and output error (multiple shooting through the
+simulator), the last two by gradient descent with optax on a physically
+consistent parametrization. `identify` runs them; `noise_study` repeats them
+over many noisy copies of a dataset.
+"""
+
+from rrr3jax.identify.api import Estimate as Estimate
+from rrr3jax.identify.api import Identification as Identification
+from rrr3jax.identify.api import identify as identify
+from rrr3jax.identify.api import markdown_table as markdown_table
+from rrr3jax.identify.api import physical_table as physical_table
+from rrr3jax.identify.api import relative_errors as relative_errors
+from rrr3jax.identify.data import Measurements as Measurements
+from rrr3jax.identify.data import Noise as Noise
+from rrr3jax.identify.data import add_noise as add_noise
+from rrr3jax.identify.data import derivatives as derivatives
+from rrr3jax.identify.data import read_measurements as read_measurements
+from rrr3jax.identify.data import validate_measurements as validate_measurements
+from rrr3jax.identify.data import write_measurements as write_measurements
+from rrr3jax.identify.excitation import MultiSinePose as MultiSinePose
+from rrr3jax.identify.excitation import multisine_pose as multisine_pose
+from rrr3jax.identify.least_squares import LeastSquares as LeastSquares
+from rrr3jax.identify.least_squares import least_squares as least_squares
+from rrr3jax.identify.physical import Parametrization as Parametrization
+from rrr3jax.identify.physical import default_free as default_free
+from rrr3jax.identify.physical import parametrization as parametrization
+from rrr3jax.identify.regressor import Identifiability as Identifiability
+from rrr3jax.identify.regressor import identifiability as identifiability
+from rrr3jax.identify.regressor import linear_names as linear_names
+from rrr3jax.identify.regressor import linear_parameters as linear_parameters
+from rrr3jax.identify.regressor import params_from_linear as params_from_linear
+from rrr3jax.identify.regressor import regressor as regressor
+from rrr3jax.identify.regressor import stacked_regressor as stacked_regressor
+from rrr3jax.identify.samples import Samples as Samples
+from rrr3jax.identify.samples import prepare as prepare

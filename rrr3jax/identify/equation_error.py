@@ -1,0 +1,63 @@
+"""Equation-error identification: match the inverse dynamics to the measured torques.
+
+At each sample the model's joint-space inverse dynamics
+(`reduced.torque_for_joint_acceleration` through `model.inverse_dynamics`)
+is evaluated at the measured `theta`, `thetadot` and `thetaddot` (the latter
+differentiated from the data where not measured) and compared with the
+measured torque. The residuals are linear in the base parameters but not in
+the physical parametrization `u`, so they are minimized by L-BFGS; with exact
+derivatives, noiseless data are fitted exactly.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+from rrr3jax.identify.optimize import Solution, minimize
+from rrr3jax.identify.physical import Parametrization
+from rrr3jax.identify.samples import Samples
+
+
+def torques(model, params, samples: Samples) -> Array:
+    """The model's inverse-dynamics torques (N, 3) along the measured motion."""
+    return jax.vmap(model.inverse_dynamics, in_axes=(None, 0, 0))(
+        params, samples.observation, samples.theta_accel
+    )
+
+
+def residuals(
+    model, parametrization: Parametrization, samples: Samples, tau_sigma: Array, u: Array
+) -> Array:
+    """`(ID(u) - tau) / sigma_tau` (3 N,), sample-major."""
+    predicted = torques(model, parametrization.params(u), samples)
+    return jnp.ravel((predicted - samples.tau) / tau_sigma)
+
+
+@functools.partial(jax.jit, static_argnames=("max_iterations",))
+def solve(
+    model,
+    parametrization: Parametrization,
+    samples: Samples,
+    tau_sigma: Array,
+    u0: Array,
+    scale: Array | None = None,
+    max_iterations: int = 400,
+) -> Solution:
+    """Minimizes the equation error from `u0` (n,), preconditioned by `scale` (n,)
+    (see `optimize.minimize`); pure, so it vmaps over datasets."""
+    return minimize(
+        functools.partial(residuals, model, parametrization, samples, tau_sigma),
+        u0,
+        scale,
+        max_iterations=max_iterations,
+    )
+
+
+@jax.jit
+def jacobian(model, parametrization: Parametrization, samples: Samples, tau_sigma, u) -> Array:
+    """`d residuals / d u` (3 N, n), for the Fisher information."""
+    return jax.jacfwd(functools.partial(residuals, model, parametrization, samples, tau_sigma))(u)

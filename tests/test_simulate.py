@@ -1,0 +1,316 @@
+"""The closed-loop rollout: compilation, jit against eager, decimation, frozen status, energy.
+
+Most checks use the paper model (cheap to compile); the status check drives the task
+model into a type I singularity, the energy check runs the constrained model with the
+same config structure the CLI tests use (so the two share one compilation).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import reference_model
+from helpers import canonical_data, canonical_params, canonical_path, home_pose
+from jax import monitoring
+
+from rrr3jax.config import config_from_dict
+from rrr3jax.controllers import PD, Gains, JointSetpoint, NoTorque
+from rrr3jax.dynamics.base import OK, TYPE_I_SINGULAR
+from rrr3jax.dynamics.paper import PaperModel
+from rrr3jax.dynamics.task import TaskModel
+from rrr3jax.problem import build_problem
+from rrr3jax.simulate import ideal_actuation, rollout, simulate, simulate_batch
+
+DT = 1e-3  # [s]
+SHORT = 20  # steps of the short runs
+BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
+
+
+def paper_arguments(kp=(2.0, 3.0, 4.0), kd=(0.2, 0.3, 0.4), pose_offset=(0.0, 0.0, 0.0)):
+    """Positional arguments of `rollout` for the paper model under PD (strong float64
+    leaves throughout, so new values never change the compiled signature)."""
+    pose = home_pose()
+    return (
+        PaperModel(pose),
+        PD(),
+        canonical_params(),
+        Gains(jnp.asarray(np.asarray(kp, float)), jnp.asarray(np.asarray(kd, float))),
+        JointSetpoint(jnp.asarray(np.array([0.005, -0.004, 0.003]))),
+        pose + jnp.asarray(np.asarray(pose_offset, float)),
+        jnp.asarray(np.array([0.01, 0.0, -0.02])),
+        ideal_actuation(),
+        DT,
+    )
+
+
+class CompileCounter:
+    """Counts XLA backend compilations (by function name) while active."""
+
+    def __init__(self):
+        self.names = []
+
+    def __call__(self, event, duration, **kwargs):
+        if event == BACKEND_COMPILE:
+            self.names.append(kwargs.get("fun_name", ""))
+
+    def __enter__(self):
+        monitoring.register_event_duration_secs_listener(self)
+        return self
+
+    def __exit__(self, *exc):
+        monitoring.unregister_event_duration_listener(self)
+
+
+def as_numpy(trajectory) -> dict:
+    return jax.tree_util.tree_map(np.asarray, trajectory._asdict())
+
+
+@functools.cache
+def short_run():
+    return as_numpy(simulate(*paper_arguments(), num_steps=SHORT))
+
+
+# --- Compilation ------------------------------------------------------------------------------
+
+
+TRACES = []
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class TracedPD:
+    """The paper's PD, noting every time it is traced (a Python side effect)."""
+
+    def torque(self, gains, params, observation, reference, t):
+        TRACES.append(1)
+        return PD().torque(gains, params, observation, reference, t)
+
+
+def gain_batch(scale: float):
+    """Paper-model arguments with a batch of 3 gains (first: the default gains), every
+    other leaf broadcast, for `simulate_batch`."""
+    kp = np.array([[2.0, 3.0, 4.0], [1.0, 1.0, 1.0], [5.0, 0.5, 2.0]])
+    kd = 0.1 * kp
+    kp[1:] *= scale
+    model, _, *leaves, dt = paper_arguments()
+    gains = Gains(jnp.asarray(kp), jnp.asarray(kd))
+    params, _, reference, pose, rate, actuation = leaves
+    batched = jax.tree_util.tree_map(
+        lambda x: jnp.broadcast_to(x, (3, *jnp.shape(x))),
+        (params, reference, pose, rate, actuation),
+    )
+    params, reference, pose, rate, actuation = batched
+    return (model, TracedPD(), params, gains, reference, pose, rate, actuation, dt)
+
+
+def test_a_gain_sweep_under_vmap_compiles_once():
+    """`simulate_batch` (rollout under `jax.vmap`) over a batch of gains: traced and
+    compiled once; a second batch of new values (same shapes) is neither traced nor
+    compiled; every member equals its unbatched `simulate` run (1e-12)."""
+    TRACES.clear()
+    with CompileCounter() as first:
+        out = simulate_batch(*gain_batch(1.0), num_steps=SHORT)
+    traced = len(TRACES)
+    with CompileCounter() as second:
+        again = simulate_batch(*gain_batch(3.0), num_steps=SHORT)
+    assert first.names.count("jit(simulate_batch)") == 1
+    assert traced > 0 and len(TRACES) == traced
+    assert second.names == []
+    np.testing.assert_allclose(out.theta[0], short_run()["theta"], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(again.theta[0], out.theta[0])
+    assert not np.allclose(again.theta[1], out.theta[1])
+    single = simulate(*paper_arguments(kp=[5.0, 0.5, 2.0], kd=[0.5, 0.05, 0.2]), num_steps=SHORT)
+    np.testing.assert_allclose(out.theta[2], single.theta, rtol=0, atol=1e-12)
+
+
+def test_simulate_does_not_recompile_for_new_values():
+    """New gains, poses, rates and dt of the same shapes reuse the compiled `simulate`."""
+    short_run()  # compiled here, if no other test did
+    with CompileCounter() as counter:
+        args = list(paper_arguments(kp=[5.0, 1.0, 2.0], pose_offset=[0.01, 0.0, 0.02]))
+        args[6] = jnp.asarray(np.array([0.1, 0.2, 0.3]))
+        args[-1] = 2e-3
+        moved = simulate(*args, num_steps=SHORT)
+    assert counter.names == []
+    assert not np.allclose(moved.theta, short_run()["theta"])
+
+
+# --- Semantics of the rollout -----------------------------------------------------------------
+
+
+def test_jitted_simulate_equals_eager_rollout():
+    """`rollout` under `jax.disable_jit()` (op by op, the scan a Python loop; 5 steps, as
+    eager dispatch is slow) agrees with the first samples of the jitted `simulate` to
+    1e-12, every saved field and the final state."""
+    steps = 5
+    jitted = short_run()
+    with jax.disable_jit():
+        eager = as_numpy(rollout(*paper_arguments(), num_steps=steps))
+    for name, value in eager.items():
+        if name != "final_state":
+            expected = jitted[name][: steps + 1]
+            np.testing.assert_allclose(value, expected, rtol=1e-12, atol=1e-12, err_msg=name)
+    final = eager["final_state"]
+    np.testing.assert_allclose(final.position, jitted["theta"][steps], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(final.velocity, jitted["theta_rate"][steps], rtol=1e-12, atol=1e-12)
+    assert np.max(np.abs(eager["theta"][-1] - eager["theta"][0])) > 1e-5  # it moved
+
+
+def test_save_every_takes_every_kth_sample():
+    """`save_every=5` saves samples 0, 5, 10, ... of the `save_every=1` run (1e-13), and the
+    same final state; the work integral too."""
+    every = short_run()
+    decimated = as_numpy(simulate(*paper_arguments(), num_steps=SHORT, save_every=5))
+    assert decimated["t"].shape == (SHORT // 5 + 1,)
+    for name, value in decimated.items():
+        if name == "final_state":
+            for a, b in zip(value, every[name], strict=True):
+                np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15, err_msg=name)
+        else:
+            np.testing.assert_allclose(
+                value, every[name][::5], rtol=1e-13, atol=1e-15, err_msg=name
+            )
+    np.testing.assert_allclose(decimated["t"], DT * np.arange(0, SHORT + 1, 5), rtol=1e-15)
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (dict(num_steps=0), "num_steps=0 must be a positive multiple of save_every=1"),
+        (dict(num_steps=10, save_every=3), "num_steps=10 must be a positive multiple"),
+        (dict(num_steps=10, control="held"), "unknown control mode 'held'"),
+    ],
+)
+def test_bad_static_options_are_value_errors(options, message):
+    with pytest.raises(ValueError, match=message):
+        rollout(*paper_arguments(), **options)
+
+
+# --- A status freezes the state ---------------------------------------------------------------
+
+
+@functools.cache
+def falling_task_model():
+    """canonical-1 falling from home with zero torque, task model, 0.4 s."""
+    pose = home_pose()
+    trajectory = simulate(
+        TaskModel(),
+        NoTorque(),
+        canonical_params(),
+        Gains(jnp.zeros(3), jnp.zeros(3)),
+        JointSetpoint(jnp.zeros(3)),
+        pose,
+        jnp.zeros(3),
+        ideal_actuation(),
+        DT,
+        num_steps=400,
+    )
+    return as_numpy(trajectory)
+
+
+@functools.cache
+def reference_fall():
+    """The independent SciPy model of the same fall: samples up to 0.3 s and the type I
+    event times of each chain."""
+    robot = reference_model.ReferenceRobot.from_toml(canonical_path())
+    pose, rate = reference_model.read_initial_state(canonical_path())
+    q0 = reference_model.assemble(robot, pose)
+    qd0 = reference_model.velocities(robot, q0, rate)
+    return reference_model.simulate(
+        robot, q0, qd0, np.array([0.0, 0.3, 0.39]), rtol=1e-11, atol=1e-11
+    )
+
+
+def test_a_status_freezes_the_state():
+    """The task model stops at chain 3's type I singularity (the SciPy model crosses it at
+    t = 0.3794 s): its status turns TYPE_I_SINGULAR when the margin falls below
+    `type_i_threshold`, a few ms before, and from that sample on the status is kept and
+    the state is the last good one, finite, in every later sample."""
+    run = falling_task_model()
+    status = run["status"]
+    bad = np.flatnonzero(status != OK)
+    assert bad.size, "the fall never left OK"
+    first = bad[0]
+    event = reference_fall()["type_i_times"]
+    assert [len(times) for times in event] == [0, 0, 1]  # chain 3 alone
+    assert event[2][0] - 0.015 < run["t"][first] <= event[2][0] + 1e-3
+    assert status[first] == TYPE_I_SINGULAR
+    np.testing.assert_array_equal(status[first:], status[first])
+    assert np.all(status[:first] == OK)
+    for name in ("theta", "theta_rate", "pose", "pose_rate", "energy", "work", "tau"):
+        frozen = run[name][first - 1 :]
+        assert np.all(np.isfinite(frozen)), name
+        np.testing.assert_array_equal(
+            frozen, np.broadcast_to(frozen[0], frozen.shape), err_msg=name
+        )
+    np.testing.assert_array_equal(run["final_state"].position, run["pose"][first - 1])
+    np.testing.assert_array_equal(run["final_state"].velocity, run["pose_rate"][first - 1])
+    # Chain 3 is the one at its threshold: its elbow |sin(psi - theta)| is the smallest,
+    # within one step's change (about 0.015) of the threshold.
+    robot = reference_model.ReferenceRobot.from_toml(canonical_path())
+    margins = np.abs(np.sin(reference_model.assemble(robot, run["pose"][first - 1])[3:6]))
+    threshold = TaskModel().type_i_threshold
+    assert np.argmin(margins) == 2 and threshold <= margins[2] < threshold + 0.03
+    # Before the singularity the motion is the reference model's (1e-8 m at t = 0.3 s).
+    np.testing.assert_allclose(run["pose"][300], reference_fall()["pose"][1], rtol=0, atol=1e-8)
+
+
+# --- Energy balance ---------------------------------------------------------------------------
+
+
+def pd_config(**controller) -> dict:
+    """canonical-1 (constrained full model) under PD for 0.05 s; the CLI tests run the same."""
+    data = copy.deepcopy(canonical_data())
+    data["controller"] = dict(kind="pd", kp=2.0, kd=0.2, **controller)
+    data["simulation"] = dict(duration=0.05, dt=0.001)
+    return data
+
+
+def test_constrained_model_energy_balance_under_pd():
+    """`E - E0 = int tau . thetadot dt` for the constrained model under PD (1e-9 J; RK4's
+    error on this 50-step run is far below), and E changes by far more than that."""
+    problem = build_problem(config_from_dict(pd_config()))
+    run = as_numpy(problem.run())
+    change = run["energy"] - run["energy"][0]
+    np.testing.assert_allclose(change, run["work"], rtol=0, atol=1e-9)
+    assert np.max(np.abs(change)) > 1e-3
+    assert np.all(run["status"] == OK) and np.max(run["closure"]) < 1e-12
+
+
+# --- Problems built from configs ---------------------------------------------------------------
+
+
+def test_paper_model_pose_set_points_are_deviations():
+    """The paper model observes `X - X0` and `q`, so a config's `target_pose` (and the
+    default hold of the initial pose) become deviations from the linearization pose, with
+    the joint target `q = J^-1 (X - X0)` (eq. 19; J from the reference model, 1e-12)."""
+    data = pd_config(target_pose=[0.76, 0.44, 0.01])
+    data["model"] = dict(kind="paper")
+    problem = build_problem(config_from_dict(data))
+    x0 = np.asarray(home_pose())
+    robot = reference_model.ReferenceRobot.from_toml(canonical_path())
+    jq, jx = reference_model.reciprocal_jacobians(robot, reference_model.assemble(robot, x0))
+    deviation = np.array([0.76, 0.44, 0.01]) - x0
+    np.testing.assert_allclose(problem.reference.pose_target, deviation, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        problem.reference.theta, np.linalg.solve(np.diag(jq), jx @ deviation), rtol=0, atol=1e-12
+    )
+    del data["controller"]["target_pose"]
+    held = build_problem(config_from_dict(data)).reference
+    np.testing.assert_allclose(held.pose_target, 0.0, atol=1e-15)
+    np.testing.assert_allclose(held.theta, 0.0, atol=1e-15)
+
+
+def test_paper_model_rejects_a_trajectory():
+    data = pd_config(trajectory=dict(kind="circle", center=[0.75, 0.43], radius=0.02, period=1.0))
+    data["model"] = dict(kind="paper")
+    with pytest.raises(
+        ValueError, match="controller.trajectory: the paper model tracks set points"
+    ):
+        build_problem(config_from_dict(data))
