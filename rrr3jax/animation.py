@@ -3,7 +3,7 @@
 Each frame shows the base, both links of every chain and the platform at a saved
 sample (joint positions from `rrr3jax.kinematics.joint_positions`), the trace of
 the platform centre up to it, the time, joint angles and both singularity margins
-as text. Events (`rrr3jax.report.find_events`: working-mode changes, assembly-mode
+as text. Events (`rrr3jax.events.find_events`: working-mode changes, assembly-mode
 changes, the model stopping) flash in red for a few frames when they happen and
 leave a marker where the platform was. Frames are spread evenly in time so that
 playback runs at `speed` times real time; long results get fewer frames per
@@ -30,9 +30,10 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 from PIL import Image  # noqa: E402
 
+from rrr3jax.events import find_events  # noqa: E402
 from rrr3jax.kinematics import joint_positions  # noqa: E402
 from rrr3jax.plotting import CHAIN_COLORS  # noqa: E402
-from rrr3jax.report import Result, find_events  # noqa: E402
+from rrr3jax.report import Result  # noqa: E402
 
 DEFAULT_FPS = 25.0
 DEFAULT_MAX_FRAMES = 250

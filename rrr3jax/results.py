@@ -13,7 +13,6 @@ from rrr3jax.simulate import Trajectory
 
 FORMAT = "rrr3jax-trajectory"
 FORMAT_VERSION = 1
-_VECTOR_FIELDS = ("theta", "theta_rate", "pose", "pose_rate", "tau", "platform_wrench", "working_modes")
 _COLUMN_NAMES = {
     "theta": ("theta1", "theta2", "theta3"),
     "theta_rate": ("thetadot1", "thetadot2", "thetadot3"),
@@ -40,6 +39,9 @@ def _atomic_write(path: Path, write) -> None:
     os.close(fd)
     try:
         write(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a result is an ordinary file
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -75,8 +77,12 @@ def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
         data = np.load(path, allow_pickle=False)
     except (OSError, ValueError) as error:
         raise ValueError(f"{path}: not a readable npz file ({error})") from None
+    if not isinstance(data, np.lib.npyio.NpzFile):
+        raise ValueError(f"{path}: an .npy array, not an rrr3jax result (.npz)")
     if "metadata" not in data.files:
-        raise ValueError(f"{path}: not an rrr3jax result (no metadata); make it with rrr3jax simulate")
+        raise ValueError(
+            f"{path}: not an rrr3jax result (no metadata); make it with rrr3jax simulate"
+        )
     meta = json.loads(str(data["metadata"]))
     if meta.get("format") != FORMAT:
         raise ValueError(f"{path}: not an rrr3jax trajectory (format {meta.get('format')!r})")
@@ -91,7 +97,7 @@ def csv_table(arrays: dict[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
     names, columns = [], []
     for name, value in arrays.items():
         value = np.asarray(value, dtype=float)
-        if name in _VECTOR_FIELDS:
+        if name in _COLUMN_NAMES:
             names.extend(_COLUMN_NAMES[name])
             columns.extend(value.T)
         else:

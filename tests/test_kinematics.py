@@ -22,6 +22,7 @@ from jax.test_util import check_grads
 
 from rrr3jax.kinematics import (
     closure_error,
+    dexterity,
     distal_angles,
     distal_rate,
     elbows,
@@ -350,6 +351,25 @@ def test_type_ii_singularity_where_the_distal_lines_meet():
     s, _ = np.linalg.solve(np.stack([n[0], -n[1]], -1), c[1] - c[0])  # C0 + s n0 = C1 + t n1
     offset = c[0] + s * n[0] - c[2]
     assert abs(offset[0] * n[2, 1] - offset[1] * n[2, 0]) <= 1e-9  # distance to line 2 [m]
+
+
+def test_dexterity_and_its_gradient_where_jq_is_exactly_zero():
+    """Out of reach, IK returns chain 0 stretched along the x axis: `Jq_00` is exactly 0
+    (every operation below is exact). Dexterity is 0 and its gradient finite: it was NaN
+    here, from the SVD of the unbounded `Jq^-1 Jx`, which elsewhere also printed LAPACK
+    errors and, differentiated, hung."""
+    geometry = canonical_geometry()
+    pose = jnp.array([1.3, float(-geometry.platform[0, 1]), 0.0])  # C_0 = (1, 0)
+    result = at_rest(geometry, pose)
+    assert int(result["status"][0]) == TOO_FAR
+    assert float(result["jacobian_q"][0, 0]) == 0.0
+    assert float(result["measures"].dexterity) == 0.0
+
+    def dexterity_of(p):
+        return dexterity(geometry, p, inverse_kinematics(geometry, p).theta)
+
+    gradient = jax.jit(jax.grad(dexterity_of))(pose)
+    assert np.all(np.isfinite(np.asarray(gradient)))
 
 
 # --- Gradients ---------------------------------------------------------------------------

@@ -28,6 +28,7 @@ def run(args) -> int:
     from rrr3jax.cli.common import output_folder
     from rrr3jax.config import config_to_dict
     from rrr3jax.dynamics.base import STATUS_NAMES
+    from rrr3jax.events import find_events
     from rrr3jax.problem import build_problem
     from rrr3jax.results import check_output_path, save_csv, save_npz, trajectory_arrays
 
@@ -75,7 +76,6 @@ def run(args) -> int:
             arrays["tau"],
             arrays["platform_wrench"],
         )
-    events = _events(arrays)
     formulation = f", {config.model.formulation}" if config.model.kind == "full" else ""
     print(
         f"simulated {arrays['t'][-1]:g} s ({problem.num_steps} steps, {config.model.kind} model"
@@ -90,23 +90,7 @@ def run(args) -> int:
         f"min type I margin {np.min(arrays['type_i_margin']):.3g}, "
         f"min type II margin {np.min(arrays['type_ii_margin']):.3g}"
     )
-    for line in events:
-        print(line)
+    for event in find_events(arrays):
+        print(f"t = {event.time:.4g} s: {event.text}")
     print(f"wrote {args.out}")
     return 0
-
-
-def _events(arrays) -> list[str]:
-    """Working-mode and assembly-mode changes between saved samples."""
-    t = arrays["t"]
-    lines = []
-    modes = arrays["working_modes"]
-    for i in np.flatnonzero(np.any(np.diff(modes, axis=0) != 0, axis=1)):
-        lines.append(
-            f"t = {t[i + 1]:.4g} s: working modes {modes[i].astype(int).tolist()} -> "
-            f"{modes[i + 1].astype(int).tolist()} (a type I singularity crossed)"
-        )
-    sign = arrays["assembly_sign"]
-    for i in np.flatnonzero(np.diff(sign) != 0):
-        lines.append(f"t = {t[i + 1]:.4g} s: assembly mode changed (a type II singularity crossed)")
-    return lines

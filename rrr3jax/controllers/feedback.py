@@ -81,10 +81,12 @@ class ComputedTorque:
     ) -> Array:
         if self.space == "joint":
             desired = reference.joints(params, t)
-            value, rate, inverse = observation.theta, observation.theta_rate, self.model.inverse_dynamics
+            value, rate = observation.theta, observation.theta_rate
+            inverse = self.model.inverse_dynamics
         else:
             desired = reference.pose(params, t)
-            value, rate, inverse = observation.pose, observation.pose_rate, self.model.inverse_dynamics_task
+            value, rate = observation.pose, observation.pose_rate
+            inverse = self.model.inverse_dynamics_task
         command = (
             desired.acceleration
             + gains.kd * (desired.rate - rate)

@@ -15,6 +15,7 @@ from jax import Array
 
 from rrr3jax.kinematics.ik import inverse_kinematics
 from rrr3jax.params import RobotParams
+from rrr3jax.safe_math import unwrap_near
 
 
 class Motion(NamedTuple):
@@ -95,7 +96,7 @@ class CircleTrajectory(NamedTuple):
     def joints(self, params: RobotParams, t: Array) -> Motion:
         def theta_at(s):
             theta = inverse_kinematics(params.geometry, self._pose_at(s)).theta
-            return self.theta_start + jnp.remainder(theta - self.theta_start + jnp.pi, 2 * jnp.pi) - jnp.pi
+            return unwrap_near(theta, self.theta_start)
 
         return _differentiate(theta_at, jnp.asarray(t, self.center.dtype))
 

@@ -102,11 +102,16 @@ class PaperModel:
         return Observation(q, qdot, jac @ q, jac @ qdot)
 
     def energy(self, params: RobotParams, state: Phase) -> Array:
-        """`qdot^T D_q qdot / 2 - m_p gravity . (J q)_xy` (eq. 27), relative to `X0`."""
+        """`qdot^T D_q qdot / 2 - m_p gravity . (J q)_xy` (eq. 27), relative to `X0`.
+
+        NaN for `eq32_34`: its input map `J^-1 D^-1 J D_q^-1` is not symmetric, so
+        no energy function balances its work.
+        """
         _, _, jac = self.linearization(params)
         q, qdot = state
         kinetic = 0.5 * jnp.sum(params.inertia.rotor * qdot**2)
-        return kinetic - jnp.dot(self._gravity_wrench(params), jac @ q)
+        energy = kinetic - jnp.dot(self._gravity_wrench(params), jac @ q)
+        return energy if self.reading == "eq31" else jnp.full_like(energy, jnp.nan)
 
     def project(self, params: RobotParams, state: Phase) -> Phase:
         return state

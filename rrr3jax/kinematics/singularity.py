@@ -43,9 +43,16 @@ def type_ii_margin(geometry: Geometry, pose: Array, theta: Array) -> Array:
 def dexterity(geometry: Geometry, pose: Array, theta: Array) -> Array:
     """Inverse condition number (): of `J = Jq^-1 Jx_n`, in [0, 1] (0 at either singularity)."""
     jq = jacobian_q_diagonal(geometry, pose, theta)
-    jac = normalized_jacobian_x(geometry, pose, theta) / jq[:, None]
-    s = jnp.linalg.svd(jac, compute_uv=False)
-    return jnp.where(jnp.all(jnp.isfinite(jac)), s[-1] / s[0], 0.0)
+    # Where some Jq_ii is exactly 0 (a stretched or folded chain, e.g. every chain IK
+    # reports out of reach) J is unbounded: dexterity 0. The SVD then gets a stand-in
+    # matrix, because LAPACK's SVD of inf/NaN entries prints errors and its derivative
+    # was seen to hang, and the division gets a stand-in divisor, so the gradient is 0,
+    # not NaN.
+    nonzero = jq != 0.0
+    jac = normalized_jacobian_x(geometry, pose, theta) / jnp.where(nonzero, jq, 1.0)[:, None]
+    regular = jnp.all(nonzero) & jnp.all(jnp.isfinite(jac))
+    s = jnp.linalg.svd(jnp.where(regular, jac, jnp.eye(3, dtype=jac.dtype)), compute_uv=False)
+    return jnp.where(regular, s[-1] / s[0], 0.0)
 
 
 class SingularityMeasures(NamedTuple):
