@@ -8,7 +8,8 @@ elements of canonical-1 in one chunk through `rrr3jax.sweep.sweep`: the first
 call compiles (timed apart, `compile_s`), then `--repeats` calls reuse the
 compiled program and the median of their wall times gives the throughput
 `batch * steps / median` (argument preparation, transfer and reading back the
-metrics included, as a user sees it). The one-device and the two-device runs
+metrics included, as a user sees it); small batches repeat until their runs
+add up to `--min-time`. The one-device and the two-device runs
 are separate subprocesses, the second with
 `XLA_FLAGS=--xla_force_host_platform_device_count=2` (two CPU "devices" that
 XLA runs on its thread pool; on a GPU machine the first run is the GPU).
@@ -75,7 +76,7 @@ def worker(args) -> None:
         first = sweep(problem, samples(gains), chunk_size=batch)
         first_s = time.perf_counter() - begin
         runs = []
-        for _ in range(args.repeats):
+        while len(runs) < args.repeats or (sum(runs) < args.min_time and len(runs) < 100):
             begin = time.perf_counter()
             again = sweep(problem, samples(gains), chunk_size=batch)
             runs.append(time.perf_counter() - begin)
@@ -110,6 +111,7 @@ def measure(args, devices: int) -> dict:
         env["JAX_PLATFORMS"] = "cpu"
     command = [sys.executable, __file__, "--worker", "--model", args.model, "--steps",
                str(args.steps), "--dt", str(args.dt), "--repeats", str(args.repeats),
+               "--min-time", str(args.min_time),
                "--batches", ",".join(map(str, args.batches))]  # fmt: skip
     done = subprocess.run(command, env=env, stdout=subprocess.PIPE, text=True, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -123,7 +125,8 @@ def markdown(report: dict) -> str:
         "",
         f"`python benchmarks/sweep_throughput.py {' '.join(s['argv'])}` on {s['machine']} "
         f"({s['cpus']} CPUs), jax {s['jax']}: {s['model']} model, {s['steps']} rk4 steps "
-        f"of {s['dt']} s an element, median of {s['repeats']} runs after a compiling call.",
+        f"of {s['dt']} s an element, median of at least {s['repeats']} runs (and at least "
+        f"{s['min_time']} s of them) after a compiling call.",
         "",
         "| batch | 1 device [steps/s] | 2 host devices [steps/s] | 2 / 1 | compile 1 [s] |"
         " compile 2 [s] |",
@@ -135,6 +138,12 @@ def markdown(report: dict) -> str:
             f"{b['steps_per_s'] / a['steps_per_s']:.2f} | {a['compile_s']:.1f} | "
             f"{b['compile_s']:.1f} |"
         )
+    before, after = s["load_average"]
+    lines += [
+        "",
+        f"1-minute load average {before:.1f} before and {after:.1f} after, on {s['cpus']} "
+        "CPUs: other work shared the machine, so ratios are rough where it exceeds the CPUs.",
+    ]
     lines += ["", "Devices: 1: " + ", ".join(report["runs"]["1"]["info"]["devices"])]
     lines += ["2: " + ", ".join(report["runs"]["2"]["info"]["devices"]), ""]
     return "\n".join(lines)
@@ -145,7 +154,10 @@ def main(argv=None) -> None:
     parser.add_argument("--model", choices=("full", "paper"), default="full")
     parser.add_argument("--steps", type=int, default=100, help="integrator steps an element")
     parser.add_argument("--dt", type=float, default=0.002, help="step [s]")
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=5, help="timed runs, at least")
+    parser.add_argument(
+        "--min-time", type=float, default=2.0, help="repeat until the runs take this long [s]"
+    )
     parser.add_argument("--max-batch", type=int, default=16384)
     parser.add_argument("--batches", type=lambda s: [int(b) for b in s.split(",")])
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
@@ -157,6 +169,7 @@ def main(argv=None) -> None:
         return
     import jax
 
+    load_before = os.getloadavg()[0]
     runs = {str(n): measure(args, n) for n in (1, 2)}
     report = dict(
         settings=dict(
@@ -165,10 +178,12 @@ def main(argv=None) -> None:
             steps=args.steps,
             dt=args.dt,
             repeats=args.repeats,
+            min_time=args.min_time,
             batches=args.batches,
             machine=platform.machine(),
             cpus=os.cpu_count(),
             jax=jax.__version__,
+            load_average=[load_before, os.getloadavg()[0]],
         ),
         runs=runs,
     )

@@ -101,7 +101,8 @@ def draw(path: Path, kp, kd, results: dict) -> None:
             ax.set_yscale("log")
             ax.set_xlabel("Kp [N m / rad]")
             ax.set_ylabel("Kd [N m s / rad]")
-            ax.set_title(f"{label}\n{title} (grey: not settled / failed)", fontsize=9)
+            grey = "not settled / failed" if metric == "settling_time" else "failed"
+            ax.set_title(f"{label}\n{title} (grey: {grey})", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -184,10 +185,29 @@ def main(argv=None) -> None:
             f"| {label} | {settled}/{result.batch.size} | {int(np.sum(m['status'] != 0))} | "
             f"{best_t} | {where} | {over} |"
         )
+    paper_t, full_t = (shown_values(r, "settling_time") for r in results.values())
+    both = np.isfinite(paper_t) & np.isfinite(full_t)
+    if both.any():
+        ratio = np.median(full_t[both] / paper_t[both])
+        lines += [
+            "",
+            f"Where both settle ({both.sum()} gain pairs) the full model takes a median "
+            f"{ratio:.2f} times the paper model's settling time, and it is slower in "
+            f"{np.mean(full_t[both] > paper_t[both]):.0%} of them"
+            + (
+                ": the paper's eq. (31) keeps only the rotor inertia D_q, the full model adds "
+                "the links and the platform (coupled through the Jacobians), so the same "
+                "gains see more inertia."
+                if ratio > 1
+                else "."
+            ),
+        ]
     codes, counts = np.unique(plain.metrics["status"], return_counts=True)
     statuses = ", ".join(f"{STATUS_NAMES[int(c)]}: {n}" for c, n in zip(codes, counts, strict=True))
     holding = check_kp[(~failed) & (error <= 0.02 * STEP)]
     stopped = check_kp[failed]
+    margins = np.minimum(plain.metrics["min_type_i_margin"], plain.metrics["min_type_ii_margin"])
+    crossed = check_kp[margins < 0.01]
     lines += [
         "",
         "## A plain PD cannot hold canonical-1 at small gains",
@@ -199,11 +219,20 @@ def main(argv=None) -> None:
         f"At Kp = {check_kp[0]:.3g} the final joint error is {error[0]:.3g} rad "
         f"(the step is {STEP} rad); at Kp = {check_kp[-1]:.3g} it is {error[-1]:.3g} rad.",
         (
-            f"The simulation stopped at a singularity for Kp <= {stopped.max():.3g}: the "
-            "robot fell through a type I or II configuration."
+            f"The simulation stopped (status not ok) for Kp <= {stopped.max():.3g}."
             if stopped.size
-            else "No run reached a singularity within the horizon: the robot sags, it does "
-            "not fall through."
+            else "No run stopped: the full model carries on through singular configurations."
+        ),
+        (
+            f"The robot fell through a singular configuration (a margin below 0.01 on the "
+            f"way) in {crossed.size} of {check_kp.size} runs"
+            + (
+                f", every Kp up to {crossed.max():.3g} N m/rad."
+                if np.array_equal(crossed, check_kp[: crossed.size])
+                else f", the largest Kp {crossed.max():.3g} N m/rad."
+            )
+            if crossed.size
+            else "No run came within a margin of 0.01 of a singularity."
         ),
         (
             f"The final error is inside the 2% band only for Kp >= {holding.min():.3g} N m/rad."

@@ -73,7 +73,7 @@ def dexterity_map(geometry, phi: float, xs, ys) -> np.ndarray:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--points", type=int, default=161, help="positions per axis")
+    parser.add_argument("--points", type=int, default=201, help="positions per axis")
     parser.add_argument(
         "--phi", type=float, nargs="+", default=(-0.3, 0.0, 0.3), help="orientations [rad]"
     )
@@ -96,6 +96,13 @@ def main(argv=None) -> None:
     )
     base = np.asarray(geometry.base)
     cmap = plt.get_cmap("viridis").with_extremes(bad="white")
+    reached = np.any([np.isfinite(maps[phi, "type_ii_margin"]) for phi in args.phi], axis=0)
+    gx, gy = np.meshgrid(xs, ys)
+    if reached.any():  # zoom on the workspace, 0.1 m around it
+        box = (gx[reached].min() - 0.1, gx[reached].max() + 0.1)
+        boy = (gy[reached].min() - 0.1, gy[reached].max() + 0.1)
+    else:
+        box, boy = (xs[0], xs[-1]), (ys[0], ys[-1])
     for column, phi in enumerate(args.phi):
         for row, (measure, label) in enumerate(MEASURES):
             ax = axes[row, column]
@@ -107,9 +114,10 @@ def main(argv=None) -> None:
                     xs, ys, np.nan_to_num(values, nan=1.0), [NEAR], colors="r", linewidths=0.8
                 )
             ax.fill(*np.vstack([base, base[:1]]).T, fill=False, color="k", lw=0.8)
-            ax.plot(base[:, 0], base[:, 1], "ks", ms=4)
             if np.isclose(phi, home[2]):
                 ax.plot(home[0], home[1], "r+", ms=10)
+            ax.set_xlim(*box)
+            ax.set_ylim(*boy)
             ax.set_aspect("equal")
             ax.set_xlabel("x [m]")
             ax.set_ylabel("y [m]")

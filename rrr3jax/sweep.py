@@ -16,7 +16,8 @@ Everything not swept keeps the problem's value. Where the geometry or a pose of
 the reference is swept, the reference's joint angles (`PoseSetpoint.theta`,
 `CircleTrajectory.theta_start`) are recomputed for each element, so a joint
 controller still aims at the same pose. Other derived values are not: the link
-inertias stay those of the problem when lengths or masses are swept.
+inertias stay those of the problem when lengths or masses are swept, and a
+swept initial state leaves the reference where the problem put it.
 
 For the paper model, `reference.pose_target` and the joint angles are
 deviations from its linearization pose, as `build_problem` makes them.

@@ -19,6 +19,7 @@ COMMANDS = {
     "animate": ("rrr3jax.cli.animate", "animate a result (GIF, or MP4 with ffmpeg)"),
     "report": ("rrr3jax.cli.report", "standard figures and summary.md of a result"),
     "sweep": ("rrr3jax.cli.sweep", "sweep parameters and gains, write metrics and heatmaps"),
+    "tune": ("rrr3jax.cli.tune", "tune gains by gradient descent through the simulation"),
 }
 
 
