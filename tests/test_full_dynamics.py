@@ -11,18 +11,21 @@
   equations in the pose), and inverse dynamics against forward dynamics;
 - `rrr3jax simulate` on canonical-1 through the singularities.
 
-Canonical-1 released from home under gravity passes a type I singularity of chain 2
-at t = 0.379386 s (working mode +1 -> -1), a type II singularity at 0.423106 s,
-and more of both later (see `FREE_FALL_*`), all located by the SciPy model.
+Canonical-1 released from home under gravity passes a type I singularity of the
+chain of the top base joint (index 2) at t = 0.379386 s, a type II singularity at
+0.423106 s, type I ones at 0.7647 s (index 0) and 0.9707 s (index 2 again) and a
+type II one at 0.7961 s, all located by the SciPy model.
 
-Every simulation of a configuration is compiled once (a module fixture): the
-constrained model in one `simulate_batch` of three open-loop cases, the task
-model in another, the PD case on its own.
+Each simulated configuration compiles once (module fixtures): the constrained
+model under open-loop torques (zero, sinusoidal, sinusoidal with damping), the
+task model likewise, the constrained model under PD, and the CLI's run.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import re
 
 import jax
 import jax.numpy as jnp
@@ -31,8 +34,15 @@ import pytest
 import reference_model as reference
 from helpers import canonical_params, canonical_path, home_pose
 
+# The PD case is the held case of test_gradients, same arguments: one compile for both.
+from test_gradients import DT as PD_DT
+from test_gradients import HELD_GAINS as PD_GAINS
+from test_gradients import NUM_STEPS as PD_STEPS
+from test_gradients import TARGET_STEP as PD_STEP
+from test_gradients import home_theta, pd_arguments
+
 from rrr3jax.cli import main
-from rrr3jax.controllers import PD, Gains, JointSetpoint, OpenLoop
+from rrr3jax.controllers import Gains, JointSetpoint, OpenLoop
 from rrr3jax.dynamics import bodies, reduced
 from rrr3jax.dynamics.base import OK, TYPE_I_SINGULAR
 from rrr3jax.dynamics.constrained import ConstrainedModel
@@ -47,7 +57,6 @@ DT = 1e-4  # [s] RK4 step of every simulation here but the CLI's (its config say
 SAVE_EVERY = 100  # samples every 0.01 s
 LONG_STEPS = 20_000  # 2 s, the constrained model
 TASK_STEPS = 5_000  # 0.5 s, the task model stops before 0.38 s
-PD_STEPS = 10_000  # 1 s
 REFERENCE_SAMPLES = 101  # 0 .. 1 s every 0.01 s, compared with the SciPy model
 
 ENERGY_TOLERANCE = 1e-8  # [J]
@@ -55,15 +64,14 @@ CLOSURE_TOLERANCE = 1e-10  # [m]
 REFERENCE_TOLERANCE = 1e-7  # [rad], [m]
 FORMULATION_TOLERANCE = 1e-9  # [rad], [m]
 
-# Sinusoidal open-loop torques, sampled every 1 ms and interpolated linearly (both
-# models play the same piecewise-linear torques; the kinks fall on RK4 step ends).
+# Sinusoidal open-loop torques sampled every 50 ms (8 to 13 samples a period) and
+# interpolated linearly: both models play the same piecewise-linear torques, whose
+# kinks fall on RK4 step ends (and cost DOP853 little at this spacing).
 TORQUE_AMPLITUDE = np.array([0.6, -0.4, 0.5])  # [N m]
 TORQUE_FREQUENCY = np.array([1.5, 2.0, 2.5])  # [Hz]
 TORQUE_PHASE = np.array([0.0, 1.0, 2.0])  # [rad]
 DAMPING = np.array([0.02, 0.03, 0.01])  # [N m s / rad]
 
-PD_GAINS = (np.full(3, 30.0), np.full(3, 3.0))  # [N m / rad], [N m s / rad]
-PD_STEP = np.array([0.1, -0.1, 0.05])  # target minus home angles [rad]
 
 CASES = ("free fall", "sinusoid", "sinusoid + damping")
 
@@ -77,38 +85,29 @@ def _with_damping(params, damping):
 
 
 def _torque_samples():
-    times = np.linspace(0.0, 2.0, 2001)
+    times = np.linspace(0.0, 2.0, 41)
     phase = 2.0 * np.pi * TORQUE_FREQUENCY * times[:, None] + TORQUE_PHASE
     return times, TORQUE_AMPLITUDE * np.sin(phase)
 
 
-def _batch(*trees):
-    return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *trees)
-
-
-def _case(trajectories, index):
-    return jax.tree_util.tree_map(lambda leaf: np.asarray(leaf[index]), trajectories)
-
-
-def _open_loop_batch(model, num_steps):
-    """`simulate_batch` of `CASES` from home at rest, one compile."""
-    params = canonical_params()
+def _open_loop_runs(model, num_steps):
+    """`CASES` from home at rest: one compiled `simulate` (OpenLoop's samples and the
+    parameters are leaves), run three times (a vmapped batch would compile slower)."""
     times, torques = _torque_samples()
-    controllers = [
-        OpenLoop(jnp.asarray(times), jnp.zeros_like(jnp.asarray(torques))),
-        OpenLoop(jnp.asarray(times), jnp.asarray(torques)),
-        OpenLoop(jnp.asarray(times), jnp.asarray(torques)),
-    ]
-    params_batch = _batch(params, params, _with_damping(params, DAMPING))
-    # OpenLoop's samples are leaves; simulate_batch keeps the controller unbatched,
-    # so vmap simulate over the controller as well.
+    times, torques = jnp.asarray(times), jnp.asarray(torques)
+    params = canonical_params()
+    cases = {
+        "free fall": (params, jnp.zeros_like(torques)),
+        "sinusoid": (params, torques),
+        "sinusoid + damping": (_with_damping(params, DAMPING), torques),
+    }
     zero = _zeros()
-
-    def run(params, controller):
-        return simulate(
+    runs = {}
+    for name, (case_params, case_torques) in cases.items():
+        trajectory = simulate(
             model,
-            controller,
-            params,
+            OpenLoop(times, case_torques),
+            case_params,
             Gains(zero, zero),
             JointSetpoint(zero),
             home_pose(),
@@ -118,44 +117,26 @@ def _open_loop_batch(model, num_steps):
             num_steps=num_steps,
             save_every=SAVE_EVERY,
         )
-
-    trajectories = jax.jit(jax.vmap(run))(params_batch, _batch(*controllers))
-    return {name: _case(trajectories, i) for i, name in enumerate(CASES)}
+        runs[name] = jax.tree_util.tree_map(np.asarray, trajectory)
+    return runs
 
 
 @pytest.fixture(scope="module")
 def constrained_runs():
-    return _open_loop_batch(ConstrainedModel(), LONG_STEPS)
+    return _open_loop_runs(ConstrainedModel(), LONG_STEPS)
 
 
 @pytest.fixture(scope="module")
 def task_runs():
-    return _open_loop_batch(TaskModel(), TASK_STEPS)
-
-
-def _pd_target():
-    model = ConstrainedModel()
-    params = canonical_params()
-    home = model.observe(params, model.initial_state(params, home_pose(), _zeros())).theta
-    return np.asarray(home) + PD_STEP
+    return _open_loop_runs(TaskModel(), TASK_STEPS)
 
 
 @pytest.fixture(scope="module")
 def pd_run():
-    zero = _zeros()
-    trajectory = simulate(
-        ConstrainedModel(),
-        PD(),
-        canonical_params(),
-        Gains(*(jnp.asarray(g) for g in PD_GAINS)),
-        JointSetpoint(jnp.asarray(_pd_target())),
-        home_pose(),
-        zero,
-        ideal_actuation(),
-        DT,
-        num_steps=PD_STEPS,
-        save_every=SAVE_EVERY,
-    )
+    """PD from home to a step target, 0.45 s at dt = 1e-3 s (`test_gradients`' compile)."""
+    gains = Gains(*(jnp.asarray(g) for g in PD_GAINS))
+    target = jnp.asarray(home_theta() + PD_STEP)
+    trajectory = simulate(*pd_arguments(canonical_params(), gains, target), num_steps=PD_STEPS)
     return jax.tree_util.tree_map(np.asarray, trajectory)
 
 
@@ -183,11 +164,15 @@ def _interpolated_torque(t, theta, theta_rate):
 @pytest.fixture(scope="module")
 def reference_runs(robot):
     kp, kd = PD_GAINS
-    target = _pd_target()
+    target = home_theta() + PD_STEP
+    pd_times = np.linspace(0.0, PD_STEPS * PD_DT, PD_STEPS + 1)
+    pd_start = reference.assemble(robot, np.asarray(home_pose()))
     return {
         "free fall": _reference_run(robot),
         "sinusoid + damping": _reference_run(robot, _interpolated_torque, DAMPING),
-        "pd": _reference_run(robot, lambda t, th, thd: kp * (target - th) - kd * thd),
+        "pd": reference.simulate(
+            robot, pd_start, np.zeros(9), pd_times, lambda t, th, thd: kp * (target - th) - kd * thd
+        ),
     }
 
 
@@ -207,7 +192,7 @@ def test_task_free_fall_conserves_energy_until_it_stops(task_runs):
     run = task_runs["free fall"]
     assert np.any(run.status != OK)
     drift = np.max(np.abs(run.energy - run.energy[0]))  # frozen after the stop
-    assert drift < ENERGY_TOLERANCE, drift  # measured 4e-9 J, just before the stop
+    assert drift < ENERGY_TOLERANCE, drift  # measured 3.6e-9 J, reached just before the stop
 
 
 @pytest.mark.parametrize("formulation", ["constrained", "task"])
@@ -215,14 +200,14 @@ def test_energy_change_equals_actuator_work(formulation, constrained_runs, task_
     run = (constrained_runs if formulation == "constrained" else task_runs)["sinusoid"]
     assert np.ptp(run.work) > 0.1  # [J] the torques do work worth checking
     balance = np.max(np.abs(run.energy - run.energy[0] - run.work))
-    assert balance < ENERGY_TOLERANCE, balance
+    assert balance < ENERGY_TOLERANCE, balance  # measured 3.6e-12 J, 4.2e-9 J (task)
 
 
 def test_energy_change_equals_pd_work(pd_run):
     assert np.all(pd_run.status == OK)
-    assert np.ptp(pd_run.work) > 0.1  # [J]
+    assert np.ptp(pd_run.work) > 0.05  # [J]
     balance = np.max(np.abs(pd_run.energy - pd_run.energy[0] - pd_run.work))
-    assert balance < ENERGY_TOLERANCE, balance
+    assert balance < ENERGY_TOLERANCE, balance  # measured 8.5e-11 J at dt = 1e-3 s
 
 
 def test_damping_dissipates_as_in_the_reference_model(constrained_runs, reference_runs):
@@ -231,7 +216,7 @@ def test_damping_dissipates_as_in_the_reference_model(constrained_runs, referenc
     assert dissipated[-1] > 0.05
     assert np.all(np.diff(dissipated) >= -ENERGY_TOLERANCE)  # a loss, never a gain
     loss = reference_runs["sinusoid + damping"]["damping_loss"]  # integrated by the SciPy model
-    np.testing.assert_allclose(dissipated[:REFERENCE_SAMPLES], loss, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(dissipated[:REFERENCE_SAMPLES], loss, rtol=0, atol=1e-8)  # 7e-11
 
 
 # --- 2. Loop closure ------------------------------------------------------------------------
@@ -251,8 +236,9 @@ def test_loops_stay_closed_along_every_trajectory(constrained_runs, task_runs, p
 def test_constrained_model_matches_reference(case, constrained_runs, pd_run, reference_runs):
     run = pd_run if case == "pd" else constrained_runs[case]
     expected = reference_runs[case]
-    n = REFERENCE_SAMPLES
+    n = len(expected["t"])
     np.testing.assert_allclose(run.t[:n], expected["t"], atol=1e-12)
+    # measured 1.3e-12 (free fall), 5.6e-10 (sinusoid + damping), 1.1e-11 rad (PD)
     assert np.max(np.abs(run.theta[:n] - expected["theta"])) < REFERENCE_TOLERANCE
     assert np.max(np.abs(run.pose[:n] - expected["pose"])) < REFERENCE_TOLERANCE
     assert np.max(np.abs(run.theta_rate[:n] - expected["thetadot"])) < 1e-6  # [rad/s]
@@ -297,6 +283,7 @@ def test_formulations_agree_where_the_task_model_runs(case, constrained_runs, ta
     n = len(fast.t)
     for field in ("theta", "pose", "theta_rate", "pose_rate"):
         error = np.max(np.abs(getattr(fast, field)[running] - getattr(robust, field)[:n][running]))
+        # measured 6e-12 rad, 3e-13 m, 1.7e-9 rad/s, 1.2e-10 m/s (free fall)
         assert error < FORMULATION_TOLERANCE * (10 if "rate" in field else 1), (field, error)
 
 
@@ -366,104 +353,171 @@ def _reference_robot(params):
 
 
 def _random_states(count, seed):
-    """Assembled `(q, qdot, tau)` near home (regular), in working modes (1, 1, 1)."""
+    """Poses near home (regular, working modes (1, 1, 1)), twists and torques."""
     rng = np.random.default_rng(seed)
-    params = _lopsided_params()
-    assemble = jax.jit(reduced.assemble)
-    states = []
-    for _ in range(count):
-        pose = np.asarray(home_pose()) + rng.uniform(-1, 1, 3) * [0.08, 0.08, 0.3]
-        a = assemble(params, jnp.asarray(pose), jnp.asarray(rng.normal(size=3)))
-        states.append((np.asarray(a.q), np.asarray(a.qdot), rng.normal(size=3)))
-    return states
+    poses = np.asarray(home_pose()) + rng.uniform(-1, 1, (count, 3)) * [0.08, 0.08, 0.3]
+    return poses, rng.normal(size=(count, 3)), rng.normal(size=(count, 3))
 
 
-REGULAR = _random_states(4, seed=0)
-
-
-@pytest.mark.parametrize("q, qdot, tau", REGULAR)
-def test_mass_matrix_is_symmetric_positive_definite(q, qdot, tau):
-    mass = np.asarray(bodies.mass_matrix(_lopsided_params(), jnp.asarray(q)))
-    np.testing.assert_array_equal(mass, mass.T)
-    assert np.linalg.eigvalsh(mass).min() > 1e-3  # [kg m^2]
-    kinetic = bodies.kinetic_energy(_lopsided_params(), jnp.asarray(q), jnp.asarray(qdot))
-    np.testing.assert_allclose(kinetic, 0.5 * qdot @ mass @ qdot, rtol=1e-14)
-
-
-@pytest.mark.parametrize("q, qdot, tau", REGULAR)
-def test_velocity_forces_are_the_christoffel_form_of_the_mass_matrix(q, qdot, tau):
-    params, q, qdot = _lopsided_params(), jnp.asarray(q), jnp.asarray(qdot)
+def _terms_at(params, pose, pose_rate, tau):
+    """Everything the structure tests compare at one state, by two routes each."""
+    a = reduced.assemble(params, pose, pose_rate)
+    q, qdot, terms = a.q, a.qdot, a.terms
+    out = dict(q=q, qdot=qdot, tau=tau)
+    # rigid bodies
+    mass = bodies.mass_matrix(params, q)
     mass_rate = jax.jvp(lambda q: bodies.mass_matrix(params, q), (q,), (qdot,))[1]
     quadratic = jax.grad(lambda q: qdot @ bodies.mass_matrix(params, q) @ qdot)(q)
-    expected = mass_rate @ qdot - 0.5 * quadratic
-    np.testing.assert_allclose(bodies.velocity_forces(params, q, qdot), expected, atol=1e-13)
-
-
-@pytest.mark.parametrize("q, qdot, tau", REGULAR)
-def test_gravity_is_minus_the_gradient_of_the_potential(q, qdot, tau):
-    params, q = _lopsided_params(), jnp.asarray(q)
-    gravity = bodies.applied_forces(params, q, jnp.zeros(9), jnp.zeros(3))
-    expected = -jax.grad(lambda q: bodies.potential_energy(params, q))(q)
-    np.testing.assert_allclose(gravity, expected, atol=1e-13)
-
-
-@pytest.mark.parametrize("q, qdot, tau", REGULAR)
-def test_task_terms_against_autodiff_of_inverse_kinematics(q, qdot, tau):
-    params, pose, pose_rate = _lopsided_params(), jnp.asarray(q[6:]), jnp.asarray(qdot[6:])
-    terms = reduced.assemble(params, pose, pose_rate).terms
-    # G = dq/dX of the assembled configuration, from autodiff of inverse kinematics
-    g = jax.jacfwd(lambda x: reduced.assemble(params, x, pose_rate).q)(pose)
-    mass = bodies.mass_matrix(params, jnp.asarray(q))
-    np.testing.assert_allclose(terms.mass, g.T @ mass @ g, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(terms.jacobian, g[:3], rtol=1e-12, atol=1e-14)
-    # ... and J = dtheta/dX = Jq^-1 Jx of the screw kinematics
-    theta = jnp.asarray(q[:3])
-    screw = (
-        jacobian_x(params.geometry, pose, theta)
-        / jacobian_q_diagonal(params.geometry, pose, theta)[:, None]
+    out.update(
+        mass=mass,
+        kinetic=bodies.kinetic_energy(params, q, qdot),
+        velocity_forces=bodies.velocity_forces(params, q, qdot),
+        christoffel=mass_rate @ qdot - 0.5 * quadratic,
+        gravity=bodies.applied_forces(params, q, jnp.zeros(9), jnp.zeros(3)),
+        minus_grad_potential=-jax.grad(lambda q: bodies.potential_energy(params, q))(q),
     )
-    np.testing.assert_allclose(terms.jacobian, screw, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(g @ pose_rate, qdot, atol=1e-12)
+    # task space: G = dq/dX by autodiff of inverse kinematics, J of the screw kinematics
+    g = jax.jacfwd(lambda x: reduced.assemble(params, x, pose_rate).q)(pose)
+    theta = q[:3]
+    jq = jacobian_q_diagonal(params.geometry, pose, theta)
+    out.update(
+        task_mass=terms.mass,
+        task_bias=terms.bias,
+        jacobian=terms.jacobian,
+        ik_jacobian=g,
+        screw_jacobian=jacobian_x(params.geometry, pose, theta) / jq[:, None],
+    )
 
-
-@pytest.mark.parametrize("q, qdot, tau", REGULAR)
-def test_task_terms_are_lagranges_equations_of_the_reduced_lagrangian(q, qdot, tau):
-    # T(X, Xdot) and V(X) through inverse kinematics, differentiated by autodiff:
+    # Lagrange's equations of T(X, Xdot), V(X) through inverse kinematics:
     # M_X = d2T/dXdot2, b_X = d2T/dXdot dX Xdot - dT/dX + dV/dX + J^T (c thetadot).
-    params, pose, pose_rate = _lopsided_params(), jnp.asarray(q[6:]), jnp.asarray(qdot[6:])
-
     def kinetic(x, xdot):
-        a = reduced.assemble(params, x, xdot)
-        return bodies.kinetic_energy(params, a.q, a.qdot)
+        b = reduced.assemble(params, x, xdot)
+        return bodies.kinetic_energy(params, b.q, b.qdot)
 
     def potential(x):
         return bodies.potential_energy(params, reduced.assemble(params, x, pose_rate).q)
 
     momentum = jax.grad(kinetic, 1)
-    mass = jax.jacfwd(momentum, 1)(pose, pose_rate)
-    terms = reduced.assemble(params, pose, pose_rate).terms
-    friction = terms.jacobian.T @ (params.inertia.joint_damping * qdot[:3])
-    bias = (
-        jax.jacfwd(momentum, 0)(pose, pose_rate) @ pose_rate
+    out.update(
+        lagrange_mass=jax.jacfwd(momentum, 1)(pose, pose_rate),
+        lagrange_bias=jax.jacfwd(momentum, 0)(pose, pose_rate) @ pose_rate
         - jax.grad(kinetic, 0)(pose, pose_rate)
         + jax.grad(potential)(pose)
-        + friction
+        + terms.jacobian.T @ (params.inertia.joint_damping * qdot[:3]),
     )
-    np.testing.assert_allclose(terms.mass, mass, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(terms.bias, bias, rtol=1e-11, atol=1e-12)
+    # joint space
+    joint_mass, joint_bias = reduced.joint_space_terms(terms)
+    pose_accel = reduced.pose_acceleration(terms, tau)
+    out.update(
+        joint_mass=joint_mass,
+        joint_bias=joint_bias,
+        joint_accel_task=terms.jacobian @ pose_accel + terms.rate_bias[:, 0],
+    )
+    # forward then inverse dynamics in both formulations; thetaddot and Xddot from the
+    # observation along the flow, (d/dt) observe(state)
+    for name, model, state in (
+        ("constrained", ConstrainedModel(), Phase(q, qdot)),
+        ("task", TaskModel(), Phase(pose, pose_rate)),
+    ):
+        rates = model.vector_field(params, state, tau)
+        observation, flow = jax.jvp(functools.partial(model.observe, params), (state,), (rates,))
+        out[f"{name}_pose_accel"] = flow.pose_rate
+        out[f"{name}_joint_accel"] = flow.theta_rate
+        out[f"{name}_tau_joint"] = model.inverse_dynamics(params, observation, flow.theta_rate)
+        out[f"{name}_tau_task"] = model.inverse_dynamics_task(params, observation, flow.pose_rate)
+        if name == "constrained":
+            accel = rates.velocity
+            phi_q = bodies.dense_constraint_jacobian(bodies.constraint_jacobian(params, q))
+            out.update(
+                accel=accel,
+                phi_q=phi_q,
+                closure_accel=phi_q @ accel + bodies.constraint_bias(params, q, qdot).reshape(6),
+                constraint_force=mass @ accel
+                + bodies.velocity_forces(params, q, qdot)
+                - bodies.applied_forces(params, q, qdot, tau),
+            )
+    return out
 
 
-@pytest.mark.parametrize("q, qdot, tau", REGULAR)
-def test_joint_space_terms_are_the_task_terms_mapped_by_j(q, qdot, tau):
+@pytest.fixture(scope="module")
+def regular():
+    """`_terms_at` of 4 regular states of the lopsided robot (one compile; vmap compiles
+    slower), a list of dicts of arrays."""
+    terms_at = jax.jit(_terms_at)
     params = _lopsided_params()
-    terms = reduced.assemble(params, jnp.asarray(q[6:]), jnp.asarray(qdot[6:])).terms
-    mass, bias = reduced.joint_space_terms(terms)
-    j_inv = np.linalg.inv(np.asarray(terms.jacobian))
-    np.testing.assert_allclose(mass, j_inv.T @ np.asarray(terms.mass) @ j_inv, rtol=1e-12)
-    # M_theta thetaddot + b_theta = tau for the thetaddot of the forward dynamics
-    pose_accel = reduced.pose_acceleration(terms, jnp.asarray(tau))
-    joint_accel = terms.jacobian @ pose_accel + terms.rate_bias[:, 0]
-    np.testing.assert_allclose(mass @ joint_accel + bias, tau, rtol=1e-11, atol=1e-12)
+    states = zip(*_random_states(4, seed=0), strict=True)
+    return [
+        jax.tree_util.tree_map(np.asarray, terms_at(params, *map(jnp.asarray, state)))
+        for state in states
+    ]
+
+
+def test_mass_matrix_is_symmetric_positive_definite(regular):
+    for s in regular:
+        np.testing.assert_array_equal(s["mass"], s["mass"].T)
+        assert np.linalg.eigvalsh(s["mass"]).min() > 1e-3  # [kg m^2]
+        np.testing.assert_allclose(
+            s["kinetic"], 0.5 * s["qdot"] @ s["mass"] @ s["qdot"], rtol=1e-14
+        )
+
+
+def test_velocity_forces_are_the_christoffel_form_of_the_mass_matrix(regular):
+    for s in regular:
+        assert np.max(np.abs(s["velocity_forces"])) > 1e-3  # not trivially zero
+        np.testing.assert_allclose(s["velocity_forces"], s["christoffel"], rtol=1e-13, atol=1e-14)
+
+
+def test_gravity_is_minus_the_gradient_of_the_potential(regular):
+    for s in regular:
+        np.testing.assert_allclose(s["gravity"], s["minus_grad_potential"], rtol=1e-14, atol=1e-14)
+
+
+def test_task_terms_against_autodiff_of_inverse_kinematics(regular):
+    for s in regular:
+        g = s["ik_jacobian"]  # dq/dX
+        np.testing.assert_allclose(s["task_mass"], g.T @ s["mass"] @ g, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(s["jacobian"], g[:3], rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(s["jacobian"], s["screw_jacobian"], rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(g @ s["qdot"][6:], s["qdot"], rtol=1e-12, atol=1e-14)
+
+
+def test_task_terms_are_lagranges_equations_of_the_reduced_lagrangian(regular):
+    for s in regular:
+        np.testing.assert_allclose(s["task_mass"], s["lagrange_mass"], rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(s["task_bias"], s["lagrange_bias"], rtol=1e-11, atol=1e-12)
+
+
+def test_joint_space_terms_are_the_task_terms_mapped_by_j(regular):
+    for s in regular:
+        j_inv = np.linalg.inv(s["jacobian"])
+        np.testing.assert_allclose(s["joint_mass"], j_inv.T @ s["task_mass"] @ j_inv, rtol=1e-12)
+        # M_theta thetaddot + b_theta = tau for the thetaddot of the forward dynamics
+        balance = s["joint_mass"] @ s["joint_accel_task"] + s["joint_bias"]
+        np.testing.assert_allclose(balance, s["tau"], rtol=1e-11, atol=1e-12)
+
+
+@pytest.mark.parametrize("formulation", ["constrained", "task"])
+def test_inverse_dynamics_recovers_the_torques_of_forward_dynamics(regular, formulation):
+    for s in regular:
+        for space in ("joint", "task"):
+            torque = s[f"{formulation}_tau_{space}"]
+            np.testing.assert_allclose(torque, s["tau"], rtol=1e-10, atol=1e-11)
+        # the same accelerations in both formulations at the same state
+        for kind in ("pose", "joint"):
+            np.testing.assert_allclose(
+                s[f"{formulation}_{kind}_accel"],
+                s[f"constrained_{kind}_accel"],
+                rtol=1e-11,
+                atol=1e-11,
+            )
+
+
+def test_constrained_accelerations_satisfy_the_constraints_with_multipliers(regular):
+    for s in regular:
+        assert np.max(np.abs(s["closure_accel"])) < 1e-11  # [m/s^2]
+        # M qddot + h - Q is a constraint force Phi_q^T lambda
+        multipliers, *_ = np.linalg.lstsq(s["phi_q"].T, s["constraint_force"], rcond=None)
+        np.testing.assert_allclose(s["phi_q"].T @ multipliers, s["constraint_force"], atol=1e-11)
 
 
 def _reference_accelerations(params, q, qdot, tau):
@@ -487,78 +541,22 @@ def _singular_states(reference_runs):
     return states
 
 
-def test_constrained_accelerations_match_reference_also_next_to_singularities(reference_runs):
-    model = ConstrainedModel()
+def test_constrained_accelerations_match_reference_also_next_to_singularities(
+    regular, reference_runs
+):
+    field = jax.jit(ConstrainedModel().vector_field)
     rng = np.random.default_rng(2)
-    field = jax.jit(model.vector_field)
-    cases = [(_lopsided_params(), q, qd, tau) for q, qd, tau in REGULAR]
-    cases += [
-        (canonical_params(), q, qd, rng.normal(size=3))
-        for q, qd in _singular_states(reference_runs)
-    ]
-    margins = []
+    cases = [(_lopsided_params(), s["q"], s["qdot"], s["tau"]) for s in regular]
+    singular = _singular_states(reference_runs)
+    cases += [(canonical_params(), q, qd, rng.normal(size=3)) for q, qd in singular]
     for params, q, qdot, tau in cases:
-        accel = np.asarray(
-            field(params, Phase(jnp.asarray(q), jnp.asarray(qdot)), jnp.asarray(tau))[1]
-        )
+        state = Phase(jnp.asarray(q), jnp.asarray(qdot))
+        accel = np.asarray(field(params, state, jnp.asarray(tau)).velocity)
         expected = _reference_accelerations(params, q, qdot, tau)
-        np.testing.assert_allclose(accel, expected, rtol=1e-9, atol=1e-9 * np.max(np.abs(expected)))
-        margins.append(np.min(np.abs(np.sin(q[3:6] - q[:3]))))
-    assert min(margins) < 0.02  # one state within 0.02 of a type I singularity
-
-
-def test_constrained_accelerations_satisfy_the_constraints_with_multipliers():
-    model = ConstrainedModel()
-    params = _lopsided_params()
-    for q, qdot, tau in REGULAR:
-        q, qdot, tau = jnp.asarray(q), jnp.asarray(qdot), jnp.asarray(tau)
-        accel = model.vector_field(params, Phase(q, qdot), tau).velocity
-        phi_q = bodies.dense_constraint_jacobian(bodies.constraint_jacobian(params, q))
-        closure = phi_q @ accel + bodies.constraint_bias(params, q, qdot).reshape(6)
-        assert np.max(np.abs(closure)) < 1e-11  # [m/s^2]
-        # M qddot + h - Q is a constraint force Phi_q^T lambda
-        force = (
-            bodies.mass_matrix(params, q) @ accel
-            + bodies.velocity_forces(params, q, qdot)
-            - bodies.applied_forces(params, q, qdot, tau)
-        )
-        multipliers, *_ = np.linalg.lstsq(np.asarray(phi_q.T), np.asarray(force), rcond=None)
-        np.testing.assert_allclose(phi_q.T @ multipliers, force, atol=1e-11)
-
-
-@pytest.mark.parametrize("formulation", ["constrained", "task"])
-def test_inverse_dynamics_recovers_the_torques_of_forward_dynamics(formulation):
-    params = _lopsided_params()
-    model = ConstrainedModel() if formulation == "constrained" else TaskModel()
-    robust = ConstrainedModel()
-    for q, qdot, tau in REGULAR:
-        tau = jnp.asarray(tau)
-        if formulation == "constrained":
-            state = Phase(jnp.asarray(q), jnp.asarray(qdot))
-        else:
-            state = model.initial_state(params, jnp.asarray(q[6:]), jnp.asarray(qdot[6:]))
-        rates = model.vector_field(params, state, tau)
-        # thetaddot from the observation along the flow, (d/dt) observe(state).theta_rate
-        observation, flow = jax.jvp(lambda s: model.observe(params, s), (state,), (rates,))
-        pose_accel = flow.pose_rate
-        joint_accel = flow.theta_rate
-        np.testing.assert_allclose(
-            model.inverse_dynamics(params, observation, joint_accel), tau, rtol=1e-10, atol=1e-10
-        )
-        np.testing.assert_allclose(
-            model.inverse_dynamics_task(params, observation, pose_accel),
-            tau,
-            rtol=1e-10,
-            atol=1e-10,
-        )
-        # the same pose acceleration in both formulations at the same state
-        robust_state = Phase(jnp.asarray(q), jnp.asarray(qdot))
-        np.testing.assert_allclose(
-            pose_accel,
-            robust.vector_field(params, robust_state, tau).velocity[6:],
-            rtol=1e-10,
-            atol=1e-10,
-        )
+        scale = np.max(np.abs(expected))
+        np.testing.assert_allclose(accel, expected, rtol=1e-9, atol=1e-10 * scale)
+    type_i = [np.min(np.abs(np.sin(q[3:6] - q[:3]))) for q, _ in singular]
+    assert min(type_i) < 0.02  # a state within 0.02 of a type I singularity
 
 
 # --- 6. The command line --------------------------------------------------------------------
@@ -576,12 +574,19 @@ def test_cli_simulates_canonical_1_through_the_singularities(tmp_path, capsys, r
         assert np.all(np.isfinite(arrays[name])), name
     assert np.max(arrays["closure"]) < CLOSURE_TOLERANCE
     assert np.max(np.abs(arrays["energy"] - arrays["energy"][0])) < 1e-6  # [J] at dt = 1e-3
-    lines = printed.splitlines()
-    mode_times = [float(s.split()[2]) for s in lines if "working modes" in s]
-    assembly_times = [float(s.split()[2]) for s in lines if "assembly mode changed" in s]
+    # "t = 0.38 s: type I singularity crossed: chain 3 +1 -> -1", at the first sample
+    # (every 1 ms) after the event, to 4 digits; the chains counted from 1
+    type_i = [
+        (float(m[1]), int(m[2]) - 1)
+        for m in re.finditer(r"t = (\S+) s: type I singularity crossed: chain (\d) ", printed)
+    ]
+    type_ii = [
+        float(m[1])
+        for m in re.finditer(r"t = (\S+) s: type II singularity crossed: assembly mode", printed)
+    ]
     expected = reference_runs["free fall"]
-    type_i = np.sort(np.concatenate(expected["type_i_times"]))
-    # each printed time is the first sample (every 1 ms) after the event, to 4 digits
-    np.testing.assert_allclose(mode_times, type_i, atol=1.5e-3)
-    np.testing.assert_allclose(assembly_times, expected["type_ii_times"], atol=1.5e-3)
+    events = sorted((t, c) for c, times in enumerate(expected["type_i_times"]) for t in times)
+    assert [c for _, c in type_i] == [c for _, c in events], (type_i, events)
+    np.testing.assert_allclose([t for t, _ in type_i], [t for t, _ in events], atol=1.5e-3)
+    np.testing.assert_allclose(type_ii, expected["type_ii_times"], atol=1.5e-3)
     assert "status: ok" in printed

@@ -1,11 +1,17 @@
 """Gradients of simulated trajectories against central finite differences.
 
-The loss is `sum theta^2` over a rollout of the constrained model (RK4, dt = 1e-3 s)
-under the paper's PD law: with stiff gains the robot holds near home (regular
-motion); with zero gains it falls freely through a type I singularity (chain 2
-at t = 0.379 s) and a type II one (0.423 s). The gradient with respect to every
-inertia leaf and the gains comes from one compiled `jax.grad`; finite differences
-from one compiled loss.
+The loss is `sum theta^2` [rad^2] over the saved samples of a rollout of the
+constrained model (RK4, dt = 1e-3 s) under the paper's PD law, in two cases:
+
+- "held": stiff gains hold the robot near a step target, the loss over 0.2 s;
+- "free fall": zero gains, the robot falls through a type I singularity (the chain
+  of the top base joint, at t = 0.379 s) and a type II one (0.423 s), the loss over
+  0.45 s.
+
+Gradients with respect to every inertia leaf and both gains come from one compiled
+`jax.grad`; the finite differences from the jitted `simulate`, called with the
+arguments `tests/test_full_dynamics.py` uses for its PD case (one compile for both
+modules when they run in one process).
 """
 
 from __future__ import annotations
@@ -17,17 +23,18 @@ import pytest
 from helpers import canonical_params, home_pose
 
 from rrr3jax.controllers import PD, Gains, JointSetpoint
+from rrr3jax.dynamics.base import OK
 from rrr3jax.dynamics.constrained import ConstrainedModel
-from rrr3jax.simulate import ideal_actuation, rollout
+from rrr3jax.simulate import ideal_actuation, rollout, simulate
 
 DT = 1e-3  # [s]
 NUM_STEPS = 450  # 0.45 s: through both singularities of the free fall
-HOLD_STEPS = 200  # 0.2 s of the held case are in the loss
-GAINS = Gains(jnp.full(3, 30.0), jnp.full(3, 3.0))  # [N m / rad], [N m s / rad]
-NO_GAINS = Gains(jnp.zeros(3), jnp.zeros(3))
+HELD_SAMPLES = 201  # 0.2 s of the held case enter its loss
+HELD_GAINS = (np.full(3, 30.0), np.full(3, 3.0))  # [N m / rad], [N m s / rad]
 TARGET_STEP = np.array([0.1, -0.1, 0.05])  # [rad] target minus home angles
-FD_RELATIVE_STEP = 1e-5  # of each leaf's scale
-FD_TOLERANCE = 1e-5  # relative to the largest gradient entry of the leaf
+
+FD_STEP = 1e-5  # relative to each leaf's scale (central differences: error ~ h^2, eps / h)
+FD_TOLERANCE = {"held": 2e-6, "free fall": 2e-6}  # of the largest entry; measured <= 5e-7
 
 LEAVES = (
     "rotor",
@@ -43,16 +50,11 @@ LEAVES = (
 )
 
 
-def _target():
-    model, params = ConstrainedModel(), canonical_params()
-    state = model.initial_state(params, home_pose(), jnp.zeros(3))
-    return model.observe(params, state).theta + TARGET_STEP
-
-
-def _trajectory(inertia, gains, target):
-    params = canonical_params()._replace(inertia=inertia)
-    zero = jnp.zeros(3)
-    return rollout(
+def pd_arguments(params, gains, target):
+    """Positional arguments of `simulate` for PD from home at rest (shared with
+    `test_full_dynamics.py`; keep the two in step)."""
+    zero = jnp.zeros(3, jnp.float64)
+    return (
         ConstrainedModel(),
         PD(),
         params,
@@ -62,91 +64,122 @@ def _trajectory(inertia, gains, target):
         zero,
         ideal_actuation(),
         DT,
-        num_steps=NUM_STEPS,
     )
 
 
-def _loss(inertia, gains, target, samples):
-    """`sum theta^2` [rad^2] over the first `samples` saved samples."""
-    theta = _trajectory(inertia, gains, target).theta
+def home_theta():
+    model, params = ConstrainedModel(), canonical_params()
+    return np.asarray(
+        model.observe(params, model.initial_state(params, home_pose(), jnp.zeros(3))).theta
+    )
+
+
+def _gains(case):
+    kp, kd = HELD_GAINS if case == "held" else (np.zeros(3), np.zeros(3))
+    return Gains(jnp.asarray(kp), jnp.asarray(kd))
+
+
+def _samples(case):
+    return HELD_SAMPLES if case == "held" else NUM_STEPS + 1
+
+
+def _with_inertia(inertia):
+    return canonical_params()._replace(inertia=inertia)
+
+
+def _loss_of(theta, samples):
+    return jnp.sum(theta[:samples] ** 2)
+
+
+def _traced_loss(inertia, gains, target, samples):
+    args = pd_arguments(_with_inertia(inertia), gains, target)
+    theta = rollout(*args, num_steps=NUM_STEPS).theta
     weights = (jnp.arange(theta.shape[0]) < samples).astype(theta.dtype)
     return jnp.sum(weights[:, None] * theta**2)
 
 
-loss = jax.jit(_loss)
-loss_and_grad = jax.jit(jax.value_and_grad(_loss, argnums=(0, 1)))
-trajectory = jax.jit(_trajectory)
+_value_and_grad = jax.jit(jax.value_and_grad(_traced_loss, argnums=(0, 1)))
 
 
-def _inertia():
-    return canonical_params().inertia
+def _loss(inertia, gains, samples):
+    """The loss from the jitted `simulate` (the same compile as test_full_dynamics)."""
+    target = jnp.asarray(home_theta() + TARGET_STEP)
+    trajectory = simulate(*pd_arguments(_with_inertia(inertia), gains, target), num_steps=NUM_STEPS)
+    return float(_loss_of(trajectory.theta, samples))
 
 
 @pytest.fixture(scope="module", params=["held", "free fall"])
 def case(request):
-    """`(gains, samples, value, gradients)` of one case."""
-    gains, samples = (GAINS, HOLD_STEPS + 1) if request.param == "held" else (NO_GAINS, NUM_STEPS + 1)
-    value, gradients = loss_and_grad(_inertia(), gains, _target(), samples)
-    return request.param, gains, samples, value, gradients
+    """`(name, value, inertia gradient, gains gradient)` of one case."""
+    target = jnp.asarray(home_theta() + TARGET_STEP)
+    name = request.param
+    value, (inertia, gains) = _value_and_grad(
+        canonical_params().inertia, _gains(name), target, _samples(name)
+    )
+    return name, float(value), inertia, gains
 
 
-def _central_difference(f, x, h):
-    return (f(x + h) - f(x - h)) / (2.0 * h)
+def _central_differences(f, x):
+    """Central differences of `f` at each entry of `x` (n,), step `FD_STEP` of its scale."""
+    x = np.asarray(x, dtype=float)
+    h = FD_STEP * max(np.max(np.abs(x)), 0.1)  # the floor: round-off of the loss (~1e3)
+    out = []
+    for i in range(x.size):
+        up, down = x.copy(), x.copy()
+        up.flat[i] += h
+        down.flat[i] -= h
+        out.append((f(up) - f(down)) / (2.0 * h))
+    return np.reshape(out, x.shape)
 
 
-def _leaf_difference(name, index, gains, samples):
-    inertia = _inertia()
-    value = getattr(inertia, name)
-    scale = max(float(jnp.max(jnp.abs(value))), 1e-2)
-    h = FD_RELATIVE_STEP * scale
-
-    def at(x):
-        changed = jnp.asarray(value).at[index].set(x) if value.ndim else jnp.asarray(x)
-        return float(loss(inertia._replace(**{name: changed}), gains, _target(), samples))
-
-    return _central_difference(at, float(value[index] if value.ndim else value), h)
-
-
-def test_free_fall_passes_the_singularities():
-    theta_modes = trajectory(_inertia(), NO_GAINS, _target())
-    modes = np.asarray(theta_modes.working_modes)
-    sign = np.asarray(theta_modes.assembly_sign)
-    assert np.all(np.asarray(theta_modes.status) == 0)
+def test_free_fall_crosses_the_singularities():
+    target = jnp.asarray(home_theta() + TARGET_STEP)
+    run = simulate(
+        *pd_arguments(canonical_params(), _gains("free fall"), target), num_steps=NUM_STEPS
+    )
+    modes, sign = np.asarray(run.working_modes), np.asarray(run.assembly_sign)
+    assert np.all(np.asarray(run.status) == OK)
+    # a sign change: the trajectory passes through the singularity between two samples
+    # 1 ms apart (the nearest samples have margins 0.0056 and 0.0012)
     assert np.any(modes != modes[0]), "no working-mode change: no type I singularity crossed"
     assert np.any(sign != sign[0]), "no assembly change: no type II singularity crossed"
-    # the margins pass through 0 between samples 1 ms apart: the closest samples are
-    assert np.min(np.asarray(theta_modes.type_i_margin)) < 1e-2
-    assert np.min(np.asarray(theta_modes.type_ii_margin)) < 1e-2
+    assert np.min(np.asarray(run.type_i_margin)) < 1e-2
+    assert np.min(np.asarray(run.type_ii_margin)) < 1e-2
 
 
-@pytest.mark.parametrize("name", LEAVES)
-def test_inertia_gradients_match_finite_differences(case, name):
-    label, gains, samples, value, (gradient, _) = case
-    assert np.isfinite(float(value))
-    ours = np.atleast_1d(np.asarray(getattr(gradient, name)))
-    assert np.all(np.isfinite(ours))
-    size = ours.size
-    fd = np.array(
-        [_leaf_difference(name, i if size > 1 else None, gains, samples) for i in range(size)]
+def test_loss_of_simulate_equals_the_differentiated_loss(case):
+    name, value, _, _ = case
+    assert value == pytest.approx(
+        _loss(canonical_params().inertia, _gains(name), _samples(name)), rel=1e-13
     )
+
+
+@pytest.mark.parametrize("leaf", LEAVES)
+def test_inertia_gradients_match_finite_differences(case, leaf):
+    name, _, gradient, _ = case
+    ours = np.asarray(getattr(gradient, leaf))
+    assert np.all(np.isfinite(ours))
+    inertia, gains, samples = canonical_params().inertia, _gains(name), _samples(name)
+
+    def loss_at(value):
+        return _loss(inertia._replace(**{leaf: jnp.asarray(value)}), gains, samples)
+
+    fd = _central_differences(loss_at, getattr(inertia, leaf))
     scale = np.max(np.abs(fd))
     assert scale > 0
-    np.testing.assert_allclose(ours, fd, rtol=0, atol=FD_TOLERANCE * scale * (10 if label == "free fall" else 1))
+    np.testing.assert_allclose(ours, fd, rtol=0, atol=FD_TOLERANCE[name] * scale)
 
 
 def test_gain_gradients_match_finite_differences(case):
-    label, gains, samples, value, (_, gradient) = case
-    inertia, target = _inertia(), _target()
+    name, _, _, gradient = case
+    inertia, gains, samples = canonical_params().inertia, _gains(name), _samples(name)
     for field in ("kp", "kd"):
         ours = np.asarray(getattr(gradient, field))
         assert np.all(np.isfinite(ours))
-        base = np.asarray(getattr(gains, field))
-        h = FD_RELATIVE_STEP * max(np.max(np.abs(base)), 1.0)
-        fd = []
-        for i in range(3):
-            def at(x, i=i):
-                changed = gains._replace(**{field: jnp.asarray(base).at[i].set(x)})
-                return float(loss(inertia, changed, target, samples))
-            fd.append(_central_difference(at, float(base[i]), h))
-        fd = np.array(fd)
-        np.testing.assert_allclose(ours, fd, rtol=0, atol=FD_TOLERANCE * np.max(np.abs(fd)) * 10)
+
+        def loss_at(value, field=field):
+            return _loss(inertia, gains._replace(**{field: jnp.asarray(value)}), samples)
+
+        fd = _central_differences(loss_at, getattr(gains, field))
+        scale = np.max(np.abs(fd))
+        np.testing.assert_allclose(ours, fd, rtol=0, atol=FD_TOLERANCE[name] * scale)

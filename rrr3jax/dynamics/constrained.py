@@ -34,7 +34,7 @@ from rrr3jax.phase import Phase
 
 
 class _Blocks(NamedTuple):
-    """`Phi_q` and `M^-1` by chain, never assembled densely (9x9 scatters compile slowly).
+    """`Phi_q` and `M^-1` by chain, never assembled densely (no 9x9 scatters, fewer ops).
 
     Attributes:
       chain: (3, 2, 2) `K_i`, the columns of `(theta_i, psi_i)` in rows `2i, 2i+1` of `Phi_q`.

@@ -127,8 +127,9 @@ def branch_shift(geometry: Geometry, pose: Array) -> Array:
 
     `inverse_kinematics` measures headings in `(-pi, pi]`, so its angles jump by
     `2 pi` where a platform joint crosses the ray pointing along `-x` from its base
-    joint, inside the workspace for some chains (for canonical-1, chain 1 when `C_1`
-    drops below the base line). Cutting instead along the ray pointing away from the
+    joint, inside the workspace for some chains (for canonical-1, the chain based at
+    `(1.5, 0)` when its platform joint drops below the base line, 0.33 s into the free
+    fall). Cutting instead along the ray pointing away from the
     base centroid, out of the way of ordinary motion, keeps the angles of the task
     model continuous; at poses whose headings are within `pi` of those directions
     (canonical-1's home) nothing changes.
