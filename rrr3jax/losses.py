@@ -11,15 +11,17 @@ against the reference `r(t)` (dimensionless) and `u = tau / torque_scale`:
 - `overshoot`: `int sum_j [k softplus(s_j / k)]^2 dt` [s], with `s_j` the signed
   overshoot of joint j beyond its final target as a fraction of its step
   (`(theta_j - r_j) / delta_j`, `delta = r(T) - theta(0)`; joints that do not
-  step are left out) and `k = overshoot_softness`. Zero (to `k^2`) without
-  overshoot, `int s^2 dt` where it overshoots by more than `k`.
+  step are left out) and `k = overshoot_softness`. Without overshoot it is at
+  most `(k ln 2)^2` per joint and second; where it overshoots by more than `k`,
+  `int s^2 dt`.
 - `torque_limit`: `int sum_j [k softplus((|tau_j| - limit_j) / k) / torque_scale]^2 dt`
   [s], `k = torque_softness * limit_j`; 0 for an infinite limit. It sees the
   torque the actuators deliver: keep `limit` below a hard `Actuation.torque_limit`.
 - `settling`: a smooth 2% settling time [s]. The soft indicator of leaving the
-  band, `out(t) = 1 - prod_j (1 - sigmoid((|r_j - theta_j| - b) / (w b)))` with
-  `b = band * max_j |delta_j|` (`band` rad without a step, as in
-  `rrr3jax.metrics`) and `w = settling_softness`, time-weighted:
+  band, `out(t) = sigmoid((smax_j |r_j - theta_j| - b) / (w b))` with `smax` a
+  smooth maximum (log-sum-exp at a tenth of the edge width), `b = band *
+  max_j |delta_j|` (`band` rad without a step, as in `rrr3jax.metrics`) and
+  `w = settling_softness`, time-weighted:
   `T_s = sqrt(2 int (t - t0) out(t) dt)`, which is the settling time for a
   response that leaves the band once and the larger the later it leaves it
   again. With `settling_target` the term is `((T_s - target) / target)^2`.
@@ -76,13 +78,18 @@ def torque_limit(t: Array, tau: Array, limit: Array, scale: float, softness: flo
 
 def settling_time(t: Array, theta: Array, target: Array, band: float, softness: float) -> Array:
     """Smooth settling time `T_s` () [s] of angles (N, 3) to a target (N, 3); see the
-    module docstring. Within a sample spacing of the 2% settling time of
-    `rrr3jax.metrics` for a response that leaves its band once."""
+    module docstring. For a response that leaves its band once it is the 2% settling
+    time of `rrr3jax.metrics` to about the time the error takes to cross the soft
+    edge (`softness` of the band): within `0.1 tc` for `exp(-t / tc)`, 0.4% late
+    for a critically damped step sampled at 1 ms."""
     delta = target[-1] - theta[0]
     step = jnp.max(jnp.abs(delta))
     width = band * jnp.where(step > 0, step, 1.0)
-    inside = 1.0 - jax.nn.sigmoid((jnp.abs(target - theta) - width) / (softness * width))
-    outside = 1.0 - jnp.prod(inside, axis=-1)
+    # the largest joint error, smoothed over a tenth of the band edge (biased up by at
+    # most that times ln 3, against the edge's own width softness * width)
+    temperature = 0.1 * softness * width
+    largest = temperature * jax.nn.logsumexp(jnp.abs(target - theta) / temperature, axis=-1)
+    outside = jax.nn.sigmoid((largest - width) / (softness * width))
     weighted = 2.0 * trapezoid(t, (t - t[0]) * outside)
     floor = jnp.square(jnp.min(jnp.diff(t)))  # keeps the square root's slope finite at 0
     return jnp.sqrt(weighted + floor) - jnp.sqrt(floor)

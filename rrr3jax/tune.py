@@ -21,6 +21,7 @@ platform masses for a robust design), simulated as one `jax.vmap` of
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import math
 import time
@@ -50,7 +51,7 @@ class Scenarios(NamedTuple):
       reference: the references (one pytree structure, leaves (B, ...)).
       params: `RobotParams` with leaves (B, ...).
       initial_pose, initial_pose_rate: (B, 3).
-      weight: (B,) weights of the scenarios in the mean (normalized).
+      weight: (B,) weights of the scenarios in the mean (`objective` divides by their sum).
     """
 
     reference: Any
@@ -61,7 +62,14 @@ class Scenarios(NamedTuple):
 
 
 def _stack(items: Sequence) -> Any:
-    return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *items)
+    """Stacks pytrees of one structure; strongly typed, so batches built from Python
+    numbers and from arrays compile alike."""
+
+    def stack(*leaves):
+        stacked = jnp.stack(leaves)
+        return stacked.astype(stacked.dtype)
+
+    return jax.tree_util.tree_map(stack, *items)
 
 
 def make_scenarios(
@@ -195,8 +203,40 @@ def _check(problem: Problem, parametrization: Parametrization, optimizer) -> Non
         )
 
 
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class ProblemParts:
+    """The parts of a `Problem` a tuning step reads, as a pytree (a jit argument):
+    arrays are leaves, the rollout's static options are static."""
+
+    model: Any
+    controller: Any
+    gains: Gains
+    actuation: Any
+    dt: jax.Array
+    static: tuple = dataclasses.field(metadata=dict(static=True))
+
+    @classmethod
+    def of(cls, problem: Problem) -> ProblemParts:
+        return cls(
+            problem.model,
+            problem.controller,
+            problem.gains,
+            problem.actuation,
+            jnp.asarray(problem.dt, problem.initial_pose.dtype),
+            tuple(sorted(problem.options().items())),
+        )
+
+    def options(self) -> dict:
+        return dict(self.static)
+
+
 def batch_rollout(
-    problem: Problem, scenarios: Scenarios, gains: Gains, controller, checkpoint=False
+    problem: Problem | ProblemParts,
+    scenarios: Scenarios,
+    gains: Gains,
+    controller,
+    checkpoint=False,
 ) -> Trajectory:
     """`rollout` of every scenario (vmapped) with the given gains and controller."""
     run = lambda reference, params, pose, rate: rollout(  # noqa: E731
@@ -224,7 +264,7 @@ def scenario_terms(loss: Loss, trajectories: Trajectory, scenarios: Scenarios) -
 
 def objective(
     z: dict,
-    problem: Problem,
+    problem: Problem | ProblemParts,
     loss: Loss,
     scenarios: Scenarios,
     parametrization: Parametrization,
@@ -234,7 +274,7 @@ def objective(
     gains, controller = parametrization.apply(z, problem.gains, problem.controller)
     trajectories = batch_rollout(problem, scenarios, gains, controller, checkpoint)
     per_scenario = jax.vmap(loss)(trajectories, scenarios.reference, scenarios.params)
-    return jnp.sum(scenarios.weight * per_scenario)
+    return jnp.sum(scenarios.weight * per_scenario) / jnp.sum(scenarios.weight)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -276,6 +316,40 @@ def _line(record: dict) -> str:
     )
 
 
+# One compiled step per problem structure, shared by every `tune` call: the
+# transformations are built once (Adam's learning rate is a leaf of its state).
+_ADAM = optax.inject_hyperparams(optax.adam)(learning_rate=0.05)
+_LBFGS = optax.lbfgs()
+_EVALUATIONS = [0]
+
+
+def _count(_) -> None:
+    _EVALUATIONS[0] += 1
+
+
+def _counted(z, data, parts, loss, parametrization, checkpoint):
+    """`objective`, counting its evaluations on the host."""
+    value = objective(z, parts, loss, data, parametrization, checkpoint)
+    jax.debug.callback(_count, value)
+    return value
+
+
+@functools.partial(jax.jit, static_argnames=("transform", "parametrization", "checkpoint"))
+def _step(z, state, data, parts, loss, transform, parametrization, checkpoint):
+    """One iteration from `z`: the new variables and state, and the loss and its
+    gradient at `z` (L-BFGS reuses those its line search computed last time)."""
+    f = lambda z, data: _counted(z, data, parts, loss, parametrization, checkpoint)  # noqa: E731
+    if transform is _LBFGS:
+        value, grad = optax.value_and_grad_from_state(f)(z, data, state=state)
+        updates, state = transform.update(
+            grad, state, z, value=value, grad=grad, value_fn=f, data=data
+        )
+    else:
+        value, grad = jax.value_and_grad(f)(z, data)
+        updates, state = transform.update(grad, state, z)
+    return optax.apply_updates(z, updates), state, value, grad
+
+
 def tune(
     problem: Problem,
     loss: Loss,
@@ -295,13 +369,17 @@ def tune(
 ) -> TuneResult:
     """Minimizes `loss` over the gains (and `controller_fields`) of `problem`.
 
+    Calls with problems of the same structure and shapes (values may differ)
+    reuse one compiled step.
+
     Args:
       problem: the simulation (its gains are the starting point; they must be positive).
       loss: the `Loss` to minimize.
       scenarios: the batch to average over (default: the problem's own scenario).
-      optimizer: "lbfgs" (zoom line search), "adam", or an optax transformation.
+      optimizer: "lbfgs" (zoom line search), "adam", or an optax transformation
+        (hashable; reuse one object to reuse the compiled step).
       iterations: optimizer iterations at most.
-      learning_rate: Adam's (or ignored by L-BFGS, whose line search sets the step).
+      learning_rate: Adam's (L-BFGS's line search sets its own step).
       gains: which gains to tune, of ("kp", "kd").
       controller_fields: array fields of the controller to tune (unconstrained).
       tie_joints: one value of each gain for the three joints (started at their mean).
@@ -321,41 +399,15 @@ def tune(
     )
     _check(problem, parametrization, optimizer)
     scenarios = scenarios if scenarios is not None else make_scenarios(problem)
-    count = scenarios.weight.shape[0]
-    evaluations = [0]
-
-    def counted(z, data):
-        value = objective(z, problem, loss, data, parametrization, checkpoint)
-
-        def bump(_):
-            evaluations[0] += 1
-
-        jax.debug.callback(bump, value)
-        return value
-
+    parts = ProblemParts.of(problem)
     z = parametrization.initial(problem.gains, problem.controller)
-    lbfgs = optimizer == "lbfgs"
-    if lbfgs:
-        transform = optax.lbfgs()
-    elif optimizer == "adam":
-        transform = optax.adam(learning_rate)
-    else:
-        transform = optimizer
-    state = transform.init(z)
-
-    @jax.jit
-    def step(z, state, data):
-        """One iteration from `z`: the new variables and state, and the loss and its
-        gradient at `z` (L-BFGS reuses those its line search computed last time)."""
-        if lbfgs:
-            value, grad = optax.value_and_grad_from_state(counted)(z, data, state=state)
-            updates, state = transform.update(
-                grad, state, z, value=value, grad=grad, value_fn=counted, data=data
-            )
-        else:
-            value, grad = jax.value_and_grad(counted)(z, data)
-            updates, state = transform.update(grad, state, z)
-        return optax.apply_updates(z, updates), state, value, grad
+    transform = {"lbfgs": _LBFGS, "adam": _ADAM}.get(optimizer, optimizer)
+    lbfgs = transform is _LBFGS
+    # strong types throughout, as `update` returns them, so `_step` compiles once
+    state = jax.tree.map(lambda leaf: jnp.array(leaf, dtype=leaf.dtype), transform.init(z))
+    if transform is _ADAM:
+        state.hyperparams["learning_rate"] = jnp.asarray(learning_rate, problem.initial_pose.dtype)
+    _EVALUATIONS[0] = 0
 
     history: list[dict] = []
     best: tuple[float, dict] | None = None
@@ -370,7 +422,7 @@ def tune(
             iteration=len(history),
             loss=value,
             grad_norm=grad_norm,
-            evaluations=evaluations[0],
+            evaluations=_EVALUATIONS[0],
             **{n: np.asarray(getattr(tuned, n)).tolist() for n in GAIN_NAMES},
         )
         history.append(record)
@@ -382,7 +434,9 @@ def tune(
 
     for iteration in range(iterations):
         start = time.perf_counter()
-        new, state, value, grad = jax.block_until_ready(step(z, state, scenarios))
+        new, state, value, grad = jax.block_until_ready(
+            _step(z, state, scenarios, parts, loss, transform, parametrization, checkpoint)
+        )
         elapsed = time.perf_counter() - start
         compile_seconds, run_seconds = (
             (elapsed, run_seconds) if iteration == 0 else (compile_seconds, run_seconds + elapsed)
@@ -405,16 +459,45 @@ def tune(
     tuned_gains, tuned_controller = parametrization.apply(
         best[1], problem.gains, problem.controller
     )
+    count = int(scenarios.weight.shape[0])
     return TuneResult(
         gains=tuned_gains,
         controller=tuned_controller,
         loss=best[0],
         initial_loss=history[0]["loss"],
         history=history,
-        evaluations=evaluations[0],
-        simulations=evaluations[0] * count,
+        evaluations=_EVALUATIONS[0],
+        simulations=_EVALUATIONS[0] * count,
         converged=converged,
         message=message,
         compile_seconds=compile_seconds,
         run_seconds=run_seconds,
+    )
+
+
+@jax.jit
+def _evaluate(parts, gains, controller, scenarios, loss):
+    trajectories = batch_rollout(parts, scenarios, gains, controller)
+    return trajectories, scenario_terms(loss, trajectories, scenarios)
+
+
+def evaluate(
+    problem: Problem,
+    loss: Loss,
+    gains: Gains | None = None,
+    controller=None,
+    scenarios: Scenarios | None = None,
+) -> tuple[Trajectory, dict]:
+    """Simulates every scenario with `gains` and `controller` (default: the problem's)
+    and returns the batched trajectories (leading axis B) and every loss term (B,).
+
+    Compiles once per problem structure: calls that differ only in values reuse it.
+    """
+    scenarios = scenarios if scenarios is not None else make_scenarios(problem)
+    return _evaluate(
+        ProblemParts.of(problem),
+        problem.gains if gains is None else gains,
+        problem.controller if controller is None else controller,
+        scenarios,
+        loss,
     )

@@ -14,6 +14,7 @@ import sys
 COMMANDS = {
     "kinematics": ("rrr3jax.cli.kinematics", "print the kinematics of a configured robot"),
     "simulate": ("rrr3jax.cli.simulate", "simulate a config and write the result"),
+    "identify": ("rrr3jax.cli.identify", "estimate inertial parameters from a trajectory CSV"),
     "export-mjcf": ("rrr3jax.cli.export_mjcf", "write a MuJoCo model of a configured robot"),
     "reproduce-paper": ("rrr3jax.cli.reproduce", "reproduce the paper claim by claim"),
     "animate": ("rrr3jax.cli.animate", "animate a result (GIF, or MP4 with ffmpeg)"),

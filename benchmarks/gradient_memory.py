@@ -1,0 +1,177 @@
+"""Memory of the gradient through the simulation against the horizon, with and without
+checkpointing the scan.
+
+    python benchmarks/gradient_memory.py [--quick]
+
+The gradient is that of the tuning loss (`rrr3jax.losses.Loss`, ISE + effort) with
+respect to the per-joint gains, through `rrr3jax.simulate.rollout` (RK4, dt = 1 ms,
+a saved sample every 10 steps), for
+
+- the paper's model (eq. 31) under PD + gravity compensation, horizons 0.25-8 s;
+- the full constrained model of canonical-1 under PD + gravity compensation,
+  horizons 0.25 s and 1 s (each compilation takes about a minute on 2 cores).
+
+Memory is XLA's `memory_analysis()` of the compiled gradient: `temp_size_in_bytes`
+(the buffers live during the call: the scan's stored residuals dominate), which
+is what checkpointing bounds. `rollout(..., checkpoint=True)` keeps one state per
+saved sample and recomputes the 10 steps between them (`jax.checkpoint` on the
+block and on the step), so memory grows with the saved samples, not the steps.
+Run time: median of 5 calls after compilation (`block_until_ready`).
+
+Writes `benchmarks/results/gradient_memory.json` and `.md`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rrr3jax.config import config_from_dict, config_to_dict, load_config  # noqa: E402
+from rrr3jax.losses import Loss  # noqa: E402
+from rrr3jax.problem import build_problem  # noqa: E402
+from rrr3jax.tune import Parametrization, ProblemParts, make_scenarios, objective  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+RESULTS = HERE / "results"
+DT, SAVE_EVERY = 1e-3, 10
+LOSS = Loss(ise=1.0, effort=0.01, error_scale=0.005, torque_scale=0.1)
+HORIZONS = {"paper": (0.25, 0.5, 1.0, 2.0, 4.0, 8.0), "full": (0.25, 1.0)}
+QUICK = {"paper": (0.25, 1.0), "full": (0.25,)}
+
+
+def canonical() -> Path:
+    for root in (REPO.parent, REPO):
+        if (path := root / "shared" / "configs" / "canonical-1.toml").exists():
+            return path
+    raise FileNotFoundError("shared/configs/canonical-1.toml not found")
+
+
+def problem_for(model: str, horizon: float):
+    data = config_to_dict(load_config(canonical()))
+    if model == "paper":
+        data["model"] = {"kind": "paper", "reading": "eq31"}
+        data["controller"] = dict(kind="pd_gravity", kp=20.0, kd=3.0, target_joints=[0.005] * 3)
+    else:
+        data["model"] = {"kind": "full", "formulation": "constrained"}
+        data["controller"] = dict(
+            kind="pd_gravity", kp=20.0, kd=3.0, target_pose=[0.76, 0.44, 0.02]
+        )
+    data["simulation"] = dict(duration=horizon, dt=DT, save_every=SAVE_EVERY, integrator="rk4")
+    return build_problem(config_from_dict(data), jnp.float64)
+
+
+def measure(model: str, horizon: float, checkpoint: bool) -> dict:
+    problem = problem_for(model, horizon)
+    parametrization = Parametrization()
+    scenarios = make_scenarios(problem)
+    parts = ProblemParts.of(problem)
+    z = parametrization.initial(problem.gains, problem.controller)
+
+    def loss(z, parts, scenarios):
+        return objective(z, parts, LOSS, scenarios, parametrization, checkpoint)
+
+    start = time.perf_counter()
+    compiled = jax.jit(jax.grad(loss)).lower(z, parts, scenarios).compile()
+    compile_seconds = time.perf_counter() - start
+    memory = compiled.memory_analysis()
+    times = []
+    for _ in range(5):
+        start = time.perf_counter()
+        jax.block_until_ready(compiled(z, parts, scenarios))
+        times.append(time.perf_counter() - start)
+    grad = compiled(z, parts, scenarios)
+    return dict(
+        model=model,
+        horizon_s=horizon,
+        num_steps=problem.num_steps,
+        checkpoint=checkpoint,
+        temp_bytes=int(memory.temp_size_in_bytes),
+        argument_bytes=int(memory.argument_size_in_bytes),
+        output_bytes=int(memory.output_size_in_bytes),
+        compile_s=compile_seconds,
+        run_median_s=statistics.median(times),
+        grad_kp=np.asarray(grad["kp"]).tolist(),
+    )
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer horizons (a smoke run)")
+    args = parser.parse_args(argv)
+    horizons = QUICK if args.quick else HORIZONS
+    rows = []
+    for model, values in horizons.items():
+        for horizon in values:
+            for checkpoint in (False, True):
+                row = measure(model, horizon, checkpoint)
+                rows.append(row)
+                print(
+                    f"{model:5s} T = {horizon:5.2f} s ({row['num_steps']:5d} steps) checkpoint "
+                    f"{checkpoint!s:5s}: temp {row['temp_bytes'] / 2**20:9.3f} MiB, run "
+                    f"{row['run_median_s'] * 1e3:8.1f} ms, compile {row['compile_s']:.1f} s",
+                    flush=True,
+                )
+    for row in rows:  # the same gradient either way
+        twin = next(
+            r for r in rows
+            if (r["model"], r["horizon_s"]) == (row["model"], row["horizon_s"])
+            and r["checkpoint"] != row["checkpoint"]
+        )  # fmt: skip
+        row["grad_matches_other"] = bool(np.allclose(row["grad_kp"], twin["grad_kp"], rtol=1e-10))
+    document = dict(
+        description=__doc__.splitlines()[0],
+        dt_s=DT,
+        save_every=SAVE_EVERY,
+        machine=dict(
+            platform=platform.platform(),
+            processor=platform.processor(),
+            jax=jax.__version__,
+            backend=jax.default_backend(),
+        ),
+        rows=rows,
+    )
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "gradient_memory.json").write_text(json.dumps(document, indent=2) + "\n")
+    lines = [
+        "# Gradient memory against the horizon (`benchmarks/gradient_memory.py`)",
+        "",
+        f"RK4, dt = {DT * 1e3:g} ms, a saved sample every {SAVE_EVERY} steps; XLA CPU temp bytes",
+        "of the compiled gradient of ISE + effort with respect to the per-joint gains.",
+        "",
+        "| model | horizon [s] | steps | temp, no checkpoint [MiB] | temp, checkpoint [MiB] "
+        "| ratio | run, no checkpoint [ms] | run, checkpoint [ms] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        if row["checkpoint"]:
+            continue
+        twin = next(
+            r for r in rows
+            if (r["model"], r["horizon_s"]) == (row["model"], row["horizon_s"]) and r["checkpoint"]
+        )  # fmt: skip
+        lines.append(
+            f"| {row['model']} | {row['horizon_s']:g} | {row['num_steps']} "
+            f"| {row['temp_bytes'] / 2**20:.3f} | {twin['temp_bytes'] / 2**20:.3f} "
+            f"| {row['temp_bytes'] / max(twin['temp_bytes'], 1):.1f} "
+            f"| {row['run_median_s'] * 1e3:.1f} | {twin['run_median_s'] * 1e3:.1f} |"
+        )
+    lines += ["", f"Machine: {platform.platform()}, jax {jax.__version__}.", ""]
+    (RESULTS / "gradient_memory.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,267 @@
+"""`rrr3jax tune CONFIG --out DIR`: tune the gains of a config by gradient descent.
+
+Differentiates a loss of the simulated response through the simulation with
+respect to the per-joint gains `Kp`, `Kd` (feedback controllers) or the torque
+samples (`open_loop`) and minimizes it with optax (L-BFGS or Adam). Prints one
+line per iteration and writes `DIR/result.json` (the tuned gains, the losses
+and terms before and after, the history), `DIR/loss_history.png` and
+`DIR/response_before_after.png`.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rrr3jax.cli.common import add_config_argument, dtype_of, load
+
+WEIGHTS = ("ise", "itae", "effort", "overshoot", "torque_limit", "settling", "status")
+
+
+def add_arguments(parser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--optimizer", choices=("lbfgs", "adam"), default="lbfgs")
+    parser.add_argument("--iterations", type=int, default=50, help="at most (default 50)")
+    parser.add_argument("--learning-rate", type=float, default=0.05, help="Adam's (default 0.05)")
+    group = parser.add_argument_group("loss weights (default: --ise 1 --status 10, others 0)")
+    for name in WEIGHTS:
+        group.add_argument(f"--{name.replace('_', '-')}", type=float, metavar="W")
+    parser.add_argument(
+        "--error-scale",
+        type=float,
+        metavar="RAD",
+        help="error counted as 1 (default: the step of the set point, else 0.01 rad)",
+    )
+    parser.add_argument("--torque-scale", type=float, default=1.0, metavar="NM")
+    parser.add_argument("--settling-target", type=float, metavar="S", help="settling time to match")
+    parser.add_argument("--band", type=float, default=0.02, help="settling band (default 0.02)")
+    parser.add_argument(
+        "--limit",
+        type=float,
+        default=float("inf"),
+        metavar="NM",
+        help="soft torque limit of --torque-limit",
+    )
+    parser.add_argument(
+        "--tie-joints", action="store_true", help="one Kp and one Kd for all joints"
+    )
+    parser.add_argument("--positivity", choices=("log", "softplus"), default="log")
+    parser.add_argument(
+        "--checkpoint", action="store_true", help="checkpoint the scan (less memory)"
+    )
+    parser.add_argument("--force", action="store_true", help="write into a non-empty DIR")
+
+
+def _loss(args, problem):
+    import jax.numpy as jnp
+
+    from rrr3jax.losses import Loss
+
+    weights = {name: getattr(args, name) for name in WEIGHTS}
+    if all(w is None for w in weights.values()):
+        weights.update(ise=1.0, status=10.0)
+    weights = {name: 0.0 if w is None else w for name, w in weights.items()}
+    scale = args.error_scale
+    if scale is None:
+        theta0 = problem.model.observe(
+            problem.params,
+            problem.model.initial_state(
+                problem.params, problem.initial_pose, problem.initial_pose_rate
+            ),
+        ).theta
+        target = problem.reference.joints(
+            problem.params, jnp.asarray(problem.num_steps * problem.dt)
+        ).value
+        step = float(jnp.max(jnp.abs(target - theta0)))
+        scale = step if step > 1e-9 else 0.01
+    return Loss(
+        **weights,
+        error_scale=scale,
+        torque_scale=args.torque_scale,
+        band=args.band,
+        settling_target=args.settling_target,
+        limit=args.limit,
+    )
+
+
+def save_loss_history(path, history: list[dict], title: str = "") -> None:
+    """The loss (log scale) and the gradient norm against the iteration."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    it = [r["iteration"] for r in history]
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+    axes[0].semilogy(it, [r["loss"] for r in history], "o-", ms=3)
+    axes[0].set_ylabel("loss")
+    axes[1].semilogy(it, [max(r["grad_norm"], 1e-300) for r in history], "o-", ms=3, color="C1")
+    axes[1].set_ylabel("gradient norm")
+    for ax in axes:
+        ax.set_xlabel("iteration")
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def save_before_after(path, t, target, responses: dict, title: str = "") -> None:
+    """Joint error `target - theta` and torques of each response (name -> (theta, tau))."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colors = ("C0", "C1", "C2")
+    styles = ("--", "-", ":", "-.")
+    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6), sharex=True)
+    for k, (name, (theta, tau)) in enumerate(responses.items()):
+        style = styles[k % len(styles)]
+        error = np.asarray(target) - np.asarray(theta)
+        for j in range(3):
+            label = f"{name}, joint {j + 1}"
+            axes[0].plot(t, error[:, j], style, color=colors[j], label=label)
+            axes[1].plot(t, np.asarray(tau)[:, j], style, color=colors[j], label=label)
+    axes[0].set_ylabel("error of q [rad]")
+    axes[1].set_ylabel(r"$\tau_q$ [N m]")
+    axes[1].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=2)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plain(value):
+    return np.asarray(value).tolist()
+
+
+def _json_safe(value):
+    """Non-finite floats as the strings "inf", "-inf", "nan" (JSON has no such numbers)."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return str(value)
+    return value
+
+
+def run(args) -> int:
+    import jax
+
+    from rrr3jax.cli.common import output_folder
+    from rrr3jax.losses import reference_angles
+    from rrr3jax.metrics import response_metrics
+    from rrr3jax.problem import build_problem
+    from rrr3jax.tune import evaluate, tune
+
+    if not args.out.parent.is_dir():
+        raise ValueError(
+            f"{args.out}: the folder {args.out.parent} does not exist; create it first"
+        )
+    if args.out.exists() and any(args.out.iterdir()) and not args.force:
+        raise ValueError(f"{args.out} exists and is not empty; pass --force to write into it")
+    if args.iterations < 1:
+        raise ValueError(f"--iterations {args.iterations}: give at least 1")
+    config = load(args)
+    kind = config.controller.kind
+    if kind == "none":
+        raise ValueError(
+            "controller.kind is 'none': nothing to tune; choose pd, pd_gravity, "
+            "computed_torque or open_loop"
+        )
+    problem = build_problem(config, dtype_of(args))
+    loss = _loss(args, problem)
+    tuned_names = dict(gains=(), controller_fields=("torques",)) if kind == "open_loop" else {}
+    print(
+        f"tuning {', '.join(tuned_names.get('controller_fields', ('kp', 'kd')))} of "
+        f"{config.source} ({kind}, {config.model.kind} model, {problem.num_steps} steps) with "
+        f"{args.optimizer}; loss weights "
+        + ", ".join(f"{n} {w:g}" for n, w in loss.weights().items() if w)
+    )
+    result = tune(
+        problem,
+        loss,
+        optimizer=args.optimizer,
+        iterations=args.iterations,
+        learning_rate=args.learning_rate,
+        tie_joints=args.tie_joints,
+        positivity=args.positivity,
+        checkpoint=args.checkpoint,
+        **tuned_names,
+    )
+    print(
+        f"{result.message}: loss {result.initial_loss:.6g} -> {result.loss:.6g} in "
+        f"{len(result.history)} iterations, {result.evaluations} evaluations "
+        f"({result.compile_seconds:.1f} s compile, {result.run_seconds:.1f} s run)"
+    )
+    folder = output_folder(args.out, args.force)
+    start = time.perf_counter()
+    responses, summaries = {}, {}
+    for name, gains, controller in (
+        ("before", problem.gains, problem.controller),
+        ("after", result.gains, result.controller),
+    ):
+        trajectories, terms = evaluate(problem, loss, gains, controller)
+        one = jax.tree_util.tree_map(lambda a: a[0], trajectories)
+        target = reference_angles(one, problem.reference, problem.params)
+        metrics = response_metrics(one, target, band=loss.band)
+        responses[name] = (np.asarray(one.theta), np.asarray(one.tau))
+        summaries[name] = dict(
+            loss=float(sum(w * terms[n][0] for n, w in loss.weights().items())),
+            terms={n: float(v[0]) for n, v in terms.items()},
+            metrics={n: float(v) for n, v in metrics._asdict().items()},
+        )
+    t = np.asarray(one.t)
+    save_loss_history(folder / "loss_history.png", result.history, title=Path(config.source).name)
+    save_before_after(
+        folder / "response_before_after.png",
+        t,
+        np.asarray(target),
+        responses,
+        title=f"{Path(config.source).name}: before (dashed) and after (solid) tuning",
+    )
+    document = dict(
+        config=str(config.source),
+        controller=kind,
+        model=config.model.kind,
+        optimizer=args.optimizer,
+        loss_settings={
+            n: getattr(loss, n)
+            for n in ("error_scale", "torque_scale", "band", "settling_target", "limit")
+        },
+        weights={n: float(w) for n, w in loss.weights().items()},
+        initial_gains=dict(kp=_plain(problem.gains.kp), kd=_plain(problem.gains.kd)),
+        tuned_gains=dict(kp=_plain(result.gains.kp), kd=_plain(result.gains.kd)),
+        tuned_controller_fields={
+            n: _plain(getattr(result.controller, n))
+            for n in tuned_names.get("controller_fields", ())
+        },
+        initial_loss=result.initial_loss,
+        loss=result.loss,
+        before=summaries["before"],
+        after=summaries["after"],
+        iterations=len(result.history),
+        evaluations=result.evaluations,
+        simulations=result.simulations,
+        converged=result.converged,
+        message=result.message,
+        compile_seconds=result.compile_seconds,
+        run_seconds=result.run_seconds,
+        history=result.history,
+    )
+    (folder / "result.json").write_text(json.dumps(_json_safe(document), indent=2) + "\n")
+    print(
+        f"tuned kp {np.round(np.asarray(result.gains.kp), 6).tolist()}, kd "
+        f"{np.round(np.asarray(result.gains.kd), 6).tolist()}; wrote {folder}/result.json, "
+        f"loss_history.png, response_before_after.png ({time.perf_counter() - start:.1f} s)"
+    )
+    return 0
