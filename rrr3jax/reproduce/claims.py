@@ -12,6 +12,7 @@ STEP = 0.005  # the paper's step of every actuated joint [rad]
 PAPER_KP, PAPER_KD = 0.01, 0.1  # Appendix C
 CLAIMED_SETTLING = 0.4  # [s]
 
+
 @dataclasses.dataclass(frozen=True)
 class StepSummary:
     """What the paper's claims are about, measured on one step response.

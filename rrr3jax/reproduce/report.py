@@ -54,9 +54,7 @@ def _settling_chain(summaries: dict) -> str:
         ("full_pd_gravity", "the full model of canonical-1"),
     ]
     parts = [
-        f"{label} in {fmt_time(summaries[n].settling_time)}"
-        for n, label in names
-        if n in summaries
+        f"{label} in {fmt_time(summaries[n].settling_time)}" for n, label in names if n in summaries
     ]
     return ", ".join(parts)
 
@@ -80,6 +78,46 @@ def save_comparison(out_dir: Path, curves: dict[str, tuple[np.ndarray, np.ndarra
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def tuned_section(tuned, results: dict) -> list[str]:
+    """Markdown: the tuned gains, their response and the closed form they approach."""
+    from rrr3jax.reproduce.cases import case_config
+
+    rotor = float(case_config(paper_cases()[0]).params.inertia.rotor[0])
+    wn = 5.8335 / CLAIMED_SETTLING  # (1 + x) exp(-x) = 0.02 at x = 5.8335
+    kp_cf = rotor * wn**2
+    lines = [
+        "## Gains that give the reported response",
+        "",
+        "No PD reaches 0% error against eq. (31)'s gravity torque without a very large Kp,",
+        "so the designs below add gravity compensation (`pd_gravity`) and let",
+        "`rrr3jax.tune` adjust one Kp and one Kd for the three joints by L-BFGS through",
+        "the simulated step (loss: the smooth 2% settling time matched to 0.4 s,",
+        "overshoot, a small ISE and effort), from the printed gains. The same gains on",
+        "the full model of canonical-1 are `tuned_paper_on_full` in the table above; gradient",
+        "tuning of the full model itself (its gradient costs more than this job's time",
+        "budget) is `experiments/tune_full.py`.",
+        "",
+        "| design | Kp [N m/rad] | Kd [N m s/rad] | loss-and-gradient evaluations | settling | overshoot |",
+        "|---|---|---|---|---|---|",
+    ]
+    for design in tuned:
+        for name in (design.case.name, f"{design.case.name}_on_full"):
+            if name in results:
+                summary = results[name][1]
+                lines.append(
+                    f"| `{name}` | {design.kp:.4g} | {design.kd:.4g} | {design.evaluations} "
+                    f"| {fmt_time(summary.settling_time)} | {summary.overshoot_percent:.2g} % |"
+                )
+    lines += [
+        "",
+        "For the linear paper model the closed form is the critically damped loop with a",
+        f"2% settling time of 0.4 s: wn = 5.8335 / 0.4 s, Kp = D_q wn^2 = {kp_cf:.4g} N m/rad,",
+        f"Kd = 2 sqrt(Kp D_q) = {2.0 * np.sqrt(kp_cf * rotor):.4g} N m s/rad.",
+        "",
+    ]
+    return lines
 
 
 def write_report(out_dir: Path, results: dict, extra: list[str], seconds: float) -> Path:

@@ -1,0 +1,85 @@
+"""Gains found by gradient tuning that give the response the paper reports.
+
+The paper's reported response (settling in 0.4 s, 0% error, no oscillation)
+is the target; gravity compensation is added (no PD without it can reach 0%
+error against the gravity torque of eq. 31), and `rrr3jax.tune` adjusts one
+Kp and one Kd shared by the joints with L-BFGS through the whole simulated
+step response: the paper model from the printed gains, the full model (whose
+gradient costs more) warm-started from the paper model's tuned gains.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+
+from rrr3jax.config import config_from_dict
+from rrr3jax.losses import Loss
+from rrr3jax.problem import build_problem
+from rrr3jax.reproduce.cases import Case, canonical_data
+from rrr3jax.reproduce.claims import CLAIMED_SETTLING, PAPER_KD, PAPER_KP, STEP
+
+TUNING_HORIZON = 0.8  # [s] twice the claimed settling time
+RESPONSE_LOSS = Loss(
+    settling=1.0,
+    settling_target=CLAIMED_SETTLING,
+    overshoot=1e4,
+    ise=1e-3,
+    effort=0.01,
+    status=10.0,
+    error_scale=STEP,
+    torque_scale=0.1,
+)
+"""`((T_s / 0.4 s) - 1)^2` + overshoot + small ISE and effort (the least torque
+among the responses that settle in 0.4 s) + a penalty on a failed status."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Tuned:
+    """A tuned design: the case to simulate and what the tuner reported."""
+
+    case: Case
+    kp: float
+    kd: float
+    evaluations: int
+    initial_loss: float
+    loss: float
+
+
+def _tuning_problem(model: dict, target: list[float], start: tuple[float, float]):
+    data = copy.deepcopy(canonical_data())
+    data["model"] = dict(model)
+    data["controller"] = dict(kind="pd_gravity", kp=start[0], kd=start[1], target_joints=target)
+    data["simulation"] = dict(duration=TUNING_HORIZON, dt=1e-3, integrator="rk4", save_every=5)
+    return build_problem(config_from_dict(data, source="canonical-1 (tuning)"))
+
+
+def tune_design(
+    name: str,
+    label: str,
+    model: dict,
+    target: list[float],
+    duration: float,
+    start: tuple[float, float] = (PAPER_KP, PAPER_KD),
+    iterations: int = 60,
+) -> Tuned:
+    """Tunes Kp, Kd of PD + gravity compensation for the reported response, from `start`."""
+    from rrr3jax.tune import tune
+
+    result = tune(
+        _tuning_problem(model, target, start),
+        RESPONSE_LOSS,
+        optimizer="lbfgs",
+        iterations=iterations,
+        tie_joints=True,
+        log=None,
+    )
+    kp, kd = float(result.gains.kp[0]), float(result.gains.kd[0])
+    case = Case(
+        name=name,
+        label=f"{label}, gains tuned by gradient (Kp = {kp:.4g}, Kd = {kd:.4g})",
+        model=model,
+        controller=dict(kind="pd_gravity", kp=kp, kd=kd, target_joints=target),
+        duration=duration,
+    )
+    return Tuned(case, kp, kd, result.evaluations, result.initial_loss, result.loss)
