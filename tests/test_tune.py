@@ -21,6 +21,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
+import importlib
 import tomllib
 
 import jax
@@ -236,7 +237,7 @@ def test_lbfgs_history_decreases_and_gains_stay_positive(lbfgs_result):
 
 
 def test_tuning_again_reuses_the_compiled_step(lbfgs_result):
-    from rrr3jax import tune as tune_module
+    tune_module = importlib.import_module("rrr3jax.tune")  # the module, not the function
 
     problem = problem_of(
         {"kind": "paper"},
