@@ -150,7 +150,7 @@ def identify(
     free=None,
     noise: Noise | None = None,
     derivative: str = "spline",
-    smoothing: float | None = 0.0,
+    smoothing=0.0,
     segment_duration: float = 0.1,
     substeps: int = 1,
     control: str = "continuous",
@@ -281,25 +281,17 @@ def identify(
                     problem.controller, prior, problem.gains, problem.reference,
                     problem.actuation.torque_limit,
                 )  # fmt: skip
-            start = u0
+            start, first = u0, "parameters"
             if warm_start and "equation_error" in estimates:
-                start = param.raw(estimates["equation_error"].params)
+                start, first = param.raw(estimates["equation_error"].params), "states"
             z0 = jnp.concatenate([start, jnp.zeros(shots.theta.shape[0] * 6, dtype)])
-            scale = jacobi_scale(
-                output_error.jacobian(model, param, shots, ow, z0, replay, options=options)
-            )
-            solution = output_error.solve(
-                model, param, shots, ow, z0, scale, replay, options=options,
-                max_iterations=max_iterations,
-            )  # fmt: skip
-            jac = output_error.jacobian(model, param, shots, ow, solution.x, replay, options=options)
-            residual, theta = output_error.evaluate(
-                model, param, shots, ow, solution.x, replay, options=options
+            solution, residual, jac, theta = output_error.solve(
+                model, param, shots, ow, z0, replay, options=options, first=first
             )
             known = (
                 given.theta > 0 and (given.theta_rate > 0 or not rate_measured) and given.tau == 0
             )
-            u = solution.x[: param.size]
+            u = jnp.asarray(solution.x[: param.size])
             estimates[method] = _estimate(
                 method, model, report, param, u, jac, residual, known, solution.loss,
                 solution.iterations, solution.gradient_norm, t0,

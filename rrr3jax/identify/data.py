@@ -76,7 +76,7 @@ def validate_measurements(
             f"{MIN_SAMPLES}"
         )
     arrays = {"t": t}
-    for field, columns in GROUPS.items():
+    for field in GROUPS:
         value = getattr(data, field)
         if value is None:
             if field == "theta":
@@ -172,7 +172,9 @@ def read_measurements(path: str | Path) -> Measurements:
             except ValueError:
                 value = float("nan")
             if not np.isfinite(value):
-                raise ValueError(f"{path}: row {line}, column {name}: {text!r} is not a finite number")
+                raise ValueError(
+                    f"{path}: row {line}, column {name}: {text!r} is not a finite number"
+                )
             values[line - 2, k] = value
 
     def group(field):
@@ -208,7 +210,7 @@ def derivatives(
     theta_rate: np.ndarray | None = None,
     *,
     method: str = "spline",
-    smoothing: float | None = 0.0,
+    smoothing=0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Joint rates and accelerations from sampled angles (and rates, where measured).
 
@@ -220,8 +222,9 @@ def derivatives(
       theta: (N, 3) [rad]; theta_rate: (N, 3) [rad/s] or None.
       method: `"spline"` (SciPy): with `smoothing=0` an interpolating quintic
         spline (noiseless data: errors of order dt^4), otherwise a cubic smoothing
-        spline (`scipy.interpolate.make_smoothing_spline`) with penalty `smoothing`,
-        chosen by generalized cross-validation where `smoothing` is None; or
+        spline (`scipy.interpolate.make_smoothing_spline`) with penalty `smoothing`
+        (one number, or one per joint, e.g. from `discrepancy_smoothing`), chosen
+        by generalized cross-validation where `smoothing` is None; or
         `"central"`: second-order central differences (no smoothing).
 
     Returns:
@@ -238,25 +241,58 @@ def derivatives(
         return theta, np.asarray(rate, float), np.gradient(rate, t, axis=0, edge_order=2)
     if method != "spline":
         raise ValueError(f"unknown derivative method {method!r}: choose 'spline' or 'central'")
-    try:
-        from scipy.interpolate import make_interp_spline, make_smoothing_spline
-    except ImportError:  # scipy is an optional dependency
-        raise ValueError(
-            "derivative method 'spline' needs SciPy; install scipy or use method='central'"
-        ) from None
+    make_interp_spline, make_smoothing_spline = _scipy_splines()
+    per_joint = [None] * 3 if smoothing is None else list(np.broadcast_to(smoothing, (3,)))
+    exact = smoothing is not None and all(lam == 0 for lam in per_joint)
 
     def fit(values):
-        if smoothing == 0.0:
+        if exact:
             return make_interp_spline(t, values, k=5, axis=0)
-        splines = [make_smoothing_spline(t, values[:, j], lam=smoothing) for j in range(3)]
+        splines = [make_smoothing_spline(t, values[:, j], lam=per_joint[j]) for j in range(3)]
         return lambda s, nu=0: np.stack([sp(s, nu) for sp in splines], -1)
 
     if theta_rate is None:
         spline = fit(theta)
         return spline(t), spline(t, 1), spline(t, 2)
     rate_spline = fit(np.asarray(theta_rate, float))
-    smoothed = theta if smoothing == 0.0 else fit(theta)(t)
+    smoothed = theta if exact else fit(theta)(t)
     return smoothed, rate_spline(t), rate_spline(t, 1)
+
+
+def _scipy_splines():
+    try:
+        from scipy.interpolate import make_interp_spline, make_smoothing_spline
+    except ImportError:  # scipy is an optional dependency
+        raise ValueError(
+            "derivative method 'spline' needs SciPy; install scipy or use method='central'"
+        ) from None
+    return make_interp_spline, make_smoothing_spline
+
+
+def discrepancy_smoothing(t: np.ndarray, values: np.ndarray, sigma: float) -> np.ndarray:
+    """Smoothing-spline penalties (3,), one per column of `values` (N, 3), at which the
+    RMS residual equals the noise level `sigma` (Morozov's discrepancy principle).
+
+    Cheaper than cross-validation (a bisection on log10 of the penalty, about 40
+    fits of 1 ms for N = 1000 against 0.5 s for GCV) and exact where the noise level
+    is known; use the result for every dataset of the same kind.
+    """
+    _, make_smoothing_spline = _scipy_splines()
+    t = np.asarray(t, float)
+    values = np.asarray(values, float)
+    out = np.empty(values.shape[1])
+    for j in range(values.shape[1]):
+        low, high = -30.0, 5.0
+
+        def rms(log_lam, j=j):
+            spline = make_smoothing_spline(t, values[:, j], lam=10.0**log_lam)
+            return np.sqrt(np.mean((spline(t) - values[:, j]) ** 2))
+
+        for _ in range(40):
+            mid = 0.5 * (low + high)
+            low, high = (mid, high) if rms(mid) < sigma else (low, mid)
+        out[j] = 10.0 ** (0.5 * (low + high))
+    return out
 
 
 class Noise(NamedTuple):

@@ -48,9 +48,7 @@ class LeastSquares(NamedTuple):
 
 def regressor_of(model, params: RobotParams, samples: Samples) -> np.ndarray:
     """The stacked regressor (3 N, p) of the samples' motion."""
-    return np.asarray(
-        _stacked(model, params, samples.observation, samples.theta_accel), np.float64
-    )
+    return np.asarray(_stacked(model, params, samples.observation, samples.theta_accel), np.float64)
 
 
 def solve_base(stacked: np.ndarray, tau: np.ndarray, independent: np.ndarray) -> np.ndarray:

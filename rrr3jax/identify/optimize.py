@@ -52,9 +52,10 @@ def minimize(
 
     `scale` (n,) is a diagonal preconditioner: the search runs in `v` with
     `x = x0 + scale * v`; the reciprocal column norms of the residual Jacobian
-    (`jacobi_scale`) equalize the sensitivities. Stops when the gradient norm of the relative loss is below `tolerance`, the
-    relative loss below `loss_floor` (an exact fit: nothing is left to gain in
-    float64), or after `max_iterations` (static).
+    (`jacobi_scale`) equalize the sensitivities. Stops when the gradient norm of
+    the relative loss is below `tolerance`, the relative loss below `loss_floor`
+    (an exact fit: nothing is left to gain in float64), or after `max_iterations`
+    (static).
     """
     scale = jnp.ones_like(x0) if scale is None else scale
     start = 0.5 * jnp.sum(residuals(x0) ** 2)
@@ -123,18 +124,24 @@ class Fisher(NamedTuple):
 
 
 def fisher(jacobian, residual, known_sigma: bool) -> Fisher:
-    """`Fisher` of a weighted residual vector (m,) and its Jacobian (m, n)."""
+    """`Fisher` of a weighted residual vector (m,) and its Jacobian (m, n).
+
+    The covariance is the pseudo-inverse of `J^T J` from the SVD of `J` with
+    normalized columns; directions with a singular value below 1e-9 of the
+    largest (and columns of zeros) get no information, i.e. infinite variance.
+    """
     j = np.asarray(jacobian, float)
     r = np.asarray(residual, float)
-    information = j.T @ j
-    norms = np.sqrt(np.maximum(np.diag(information), 1e-300))
-    scaled = information / np.outer(norms, norms)
-    w, v = np.linalg.eigh(scaled)
-    keep = w > 1e-18 * max(w.max(), 1e-300)  # singular values above 1e-9
-    inverse = (v[:, keep] / w[keep]) @ v[:, keep].T / np.outer(norms, norms)
+    norms = np.linalg.norm(j, axis=0)
+    safe = np.where(norms > 0, norms, 1.0)
+    _, s, vt = np.linalg.svd(j / safe, full_matrices=False)
+    keep = s > 1e-9 * s[0]
+    inverse = (vt[keep].T / s[keep] ** 2) @ vt[keep] / np.outer(safe, safe)
+    blind = (norms == 0) | (np.abs(vt[~keep]).max(0, initial=0.0) > 1e-6)
+    inverse[blind, blind] = np.inf
     dof = max(j.shape[0] - int(keep.sum()), 1)
     variance = 1.0 if known_sigma else float(r @ r) / dof
-    return Fisher(information, inverse * variance, variance, int(keep.sum()))
+    return Fisher(j.T @ j, inverse * variance, variance, int(keep.sum()))
 
 
 def propagate(covariance: np.ndarray, jacobian: np.ndarray) -> np.ndarray:
@@ -146,3 +153,81 @@ def propagate(covariance: np.ndarray, jacobian: np.ndarray) -> np.ndarray:
 def standard_errors(covariance: np.ndarray) -> np.ndarray:
     """Square roots of the diagonal of a covariance."""
     return np.sqrt(np.maximum(np.diag(np.asarray(covariance)), 0.0))
+
+
+def levenberg_marquardt(
+    evaluate: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    x0,
+    free: np.ndarray | None = None,
+    step_limit: np.ndarray | None = None,
+    *,
+    max_iterations: int = 50,
+    tolerance: float = 1e-10,
+    loss_floor: float = 1e-26,
+) -> tuple[Solution, np.ndarray, np.ndarray]:
+    """Minimizes `sum(r^2) / 2` by Levenberg-Marquardt (Gauss-Newton with a trust region).
+
+    For residuals whose Jacobian is cheap in forward mode and whose gradient is
+    expensive to compile (the output error through a long scan): one compiled
+    `evaluate(x) -> (r (m,), J (m, n))`, called from Python, and Gauss-Newton
+    steps in NumPy on the normalized columns, with Nielsen's damping update.
+    Only the entries where `free` (n,) bool is True move, each by at most
+    `step_limit` (n,) a step, enforced by raising the damping (a log-parametrized
+    mass changes by at most a factor `e` for a limit of 1: an unbounded
+    Gauss-Newton step can send it to zero, where its gradient vanishes and it
+    never comes back). Stops when the loss
+    falls by less than `tolerance` relative, or below `loss_floor` relative to
+    its start, or when no step lowers it.
+
+    Returns:
+      `(solution, r, J)` at the minimizer.
+    """
+    x = np.asarray(x0, float).copy()
+    free = np.ones(x.size, bool) if free is None else np.asarray(free, bool)
+    limit = np.full(x.size, np.inf) if step_limit is None else np.asarray(step_limit, float)
+    r, j = evaluate(x)
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(j[:, free]))):
+        raise ValueError(
+            "the residuals or their sensitivities are not finite at the starting point "
+            "(a segment leaves the workspace); start nearer the solution or shorten the segments"
+        )
+    loss = start = 0.5 * float(r @ r)
+    damping, growth, iteration = 1e-3, 2.0, 0
+    for iteration in range(1, max_iterations + 1):  # noqa: B007
+        columns = j[:, free]
+        norms = np.linalg.norm(columns, axis=0)
+        norms = np.where(norms > 0, norms, 1.0)
+        unit = columns / norms
+        normal = unit.T @ unit
+        gradient = unit.T @ r
+        while True:
+            scaled = -np.linalg.solve(normal + damping * np.eye(normal.shape[0]), gradient)
+            predicted = -(gradient @ scaled + 0.5 * scaled @ normal @ scaled)
+            step = np.zeros_like(x)
+            step[free] = scaled / norms
+            if np.any(np.abs(step) > limit) and damping < 1e12:
+                damping *= 2.0  # too long: shorten and turn towards the gradient
+                continue
+            r_try, j_try = evaluate(x + step)
+            loss_try = 0.5 * float(r_try @ r_try)
+            finite = np.isfinite(loss_try) and np.all(np.isfinite(j_try[:, free]))
+            if finite and loss_try < loss:
+                ratio = (loss - loss_try) / max(predicted, 1e-300)
+                damping *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
+                growth = 2.0
+                break
+            damping *= growth
+            growth *= 2.0
+            if damping > 1e12:
+                break
+        if not (finite and loss_try < loss):
+            break
+        decrease = (loss - loss_try) / max(loss, 1e-300)
+        x, r, j, loss = x + step, r_try, j_try, loss_try
+        if decrease < tolerance or loss < loss_floor * start:
+            break
+    relative = loss / start if start > 0 else 0.0
+    norms = np.linalg.norm(j[:, free], axis=0)
+    unit = j[:, free] / np.where(norms > 0, norms, 1.0)
+    gradient = np.linalg.norm(unit.T @ r) / max(start, 1e-300)
+    return Solution(x, loss, relative, gradient, iteration), r, j

@@ -34,7 +34,7 @@ from jax import Array
 from rrr3jax.controllers.base import Gains
 from rrr3jax.controllers.open_loop import OpenLoop
 from rrr3jax.controllers.references import JointSetpoint
-from rrr3jax.identify.optimize import Solution, minimize
+from rrr3jax.identify.optimize import Solution, levenberg_marquardt, minimize
 from rrr3jax.identify.physical import Parametrization
 from rrr3jax.identify.regressor import is_paper
 from rrr3jax.identify.samples import Samples
@@ -103,11 +103,15 @@ class _Shifted:
 
 def upsample_torques(tau: Array, factor: int) -> Array:
     """Torques (N, 3) at `factor` points per sample interval ((N - 1) factor + 1, 3),
-    by cubic Lagrange interpolation of the four nearest samples (linear
-    extrapolation past the ends)."""
+    by cubic Lagrange interpolation of the four nearest samples (cubic
+    extrapolation past the ends, so the end intervals are as accurate as the rest)."""
     if factor == 1:
         return tau
-    padded = jnp.concatenate([2 * tau[:1] - tau[1:2], tau, 2 * tau[-1:] - tau[-2:-1]])
+    if tau.shape[0] < 4:
+        raise ValueError(f"torque upsampling needs at least 4 samples, got {tau.shape[0]}")
+    before = 4 * tau[0] - 6 * tau[1] + 4 * tau[2] - tau[3]
+    after = 4 * tau[-1] - 6 * tau[-2] + 4 * tau[-3] - tau[-4]
+    padded = jnp.concatenate([before[None], tau, after[None]])
     s = jnp.arange(factor, dtype=tau.dtype) / factor  # fractions of an interval
     weights = jnp.stack(
         [
@@ -176,7 +180,9 @@ def shooting(
         theta=samples.theta[window],
         theta_rate=samples.theta_rate[window],
         start_pose=samples.pose[starts],
-        times=jnp.asarray(np.broadcast_to(np.arange(knots.shape[1]) * dt / factor, knots.shape), dtype),
+        times=jnp.asarray(
+            np.broadcast_to(np.arange(knots.shape[1]) * dt / factor, knots.shape), dtype
+        ),
         torques=dense[knots],
         start_time=jnp.asarray(t[starts], dtype),
         dt=jnp.asarray(dt, dtype),
@@ -254,37 +260,179 @@ class Weights(NamedTuple):
     continuity: Array
 
 
+# vmap axes of a `Shooting` over its segments.
+_SEGMENT_AXES = Shooting(0, 0, 0, 0, 0, 0, None, None)
+
+
 def split(parametrization: Parametrization, z: Array, segments: int):
-    """`z` -> `(u (n,), start offsets (S, 6))`."""
+    """`z` -> `(u (n,), start offsets (S, 6))`; offsets are in units of the noise levels."""
     n = parametrization.size
     return z[:n], z[n:].reshape(segments, 6)
 
 
+def _sigmas(weights: Weights) -> Array:
+    return jnp.concatenate([jnp.full(3, weights.theta), jnp.full(3, weights.theta_rate)])
+
+
+def _segment_outputs(model, options, parametrization, weights, replay, segment, u, offset):
+    """Simulated `[theta, thetadot]` (L + 1, 6) of one segment (a `Shooting` without
+    its segment axis), started at the measured state plus `offset * sigma`."""
+    start = jnp.concatenate([segment.theta[0], segment.theta_rate[0]]) + _sigmas(weights) * offset
+    theta, rate = simulate_segment(
+        model,
+        parametrization.params(u),
+        start[:3],
+        start[3:],
+        segment.start_pose,
+        segment.times,
+        segment.torques,
+        segment.start_time,
+        segment.dt,
+        options,
+        replay,
+    )
+    return jnp.concatenate([unwrap_near(theta, segment.theta), rate], -1)
+
+
+def _measured(data: Shooting) -> Array:
+    return jnp.concatenate([data.theta, data.theta_rate], -1)  # (S, L + 1, 6)
+
+
+def _output_weights(data: Shooting, weights: Weights) -> Array:
+    rate = jnp.where(data.rate_measured, 1.0, 0.0) / weights.theta_rate
+    return jnp.concatenate([jnp.full(3, 1.0 / weights.theta), jnp.full(3, rate)])
+
+
+def _residuals(outputs, data, weights, offsets):
+    """Output residuals (S, L + 1, 6) and continuity residuals (S - 1, 6)."""
+    measured = _measured(data)
+    output = (outputs - measured) * _output_weights(data, weights)
+    start_next = measured[1:, 0] + _sigmas(weights) * offsets[1:]
+    continuity = (outputs[:-1, -1] - start_next) * (weights.continuity / _sigmas(weights))
+    return output, continuity
+
+
+def _outputs(model, options, parametrization, data, weights, replay, z):
+    u, offsets = split(parametrization, z, data.theta.shape[0])
+    one = functools.partial(_segment_outputs, model, options, parametrization, weights, replay, u=u)
+    return jax.vmap(lambda segment, offset: one(segment, offset=offset), (_SEGMENT_AXES, 0))(
+        data, offsets
+    )
+
+
 def residuals(model, options, parametrization, data: Shooting, weights: Weights, replay, z):
     """Weighted output and continuity residuals (flat) at `z = (u, offsets)`."""
-    segments = data.theta.shape[0]
-    u, offsets = split(parametrization, z, segments)
-    params = parametrization.params(u)
-    theta0 = data.theta[:, 0] + weights.theta * offsets[:, :3]
-    rate0 = data.theta_rate[:, 0] + weights.theta_rate * offsets[:, 3:]
-    run = functools.partial(simulate_segment, model, params, options=options, replay=replay)
-    theta, rate = jax.vmap(lambda *a: run(*a[:6], dt=data.dt))(
-        theta0, rate0, data.start_pose, data.times, data.torques, data.start_time
+    outputs = _outputs(model, options, parametrization, data, weights, replay, z)
+    output, continuity = _residuals(
+        outputs, data, weights, split(parametrization, z, data.theta.shape[0])[1]
     )
-    theta = unwrap_near(theta, data.theta)
-    rate_weight = jnp.where(data.rate_measured, 1.0, 0.0) / weights.theta_rate
-    output = [
-        ((theta - data.theta) / weights.theta).ravel(),
-        ((rate - data.theta_rate) * rate_weight).ravel(),
-    ]
-    gap_theta = (theta[:-1, -1] - theta0[1:]) / weights.theta
-    gap_rate = (rate[:-1, -1] - rate0[1:]) / weights.theta_rate
-    continuity = weights.continuity * jnp.concatenate([gap_theta.ravel(), gap_rate.ravel()])
-    return jnp.concatenate([*output, continuity])
+    return jnp.concatenate([output.ravel(), continuity.ravel()])
+
+
+@functools.partial(jax.jit, static_argnames=("options",))
+def evaluate(model, parametrization, data, weights, z, replay=None, *, options: Options):
+    """Residuals (m,), their Jacobian (m, n + 6 S) and the simulated angles (S, L + 1, 3).
+
+    The Jacobian is built from per-segment forward-mode sensitivities: a segment
+    depends on `u` and on its own start offsets only, so each takes `n + 6`
+    tangents instead of `n + 6 S`.
+    """
+    segments, n = data.theta.shape[0], parametrization.size
+    u, offsets = split(parametrization, z, segments)
+
+    def one(segment, offset):
+        def outputs(x):
+            out = _segment_outputs(
+                model, options, parametrization, weights, replay, segment, x[:n], x[n:]
+            )
+            return out, out
+
+        return jax.jacfwd(outputs, has_aux=True)(jnp.concatenate([u, offset]))
+
+    jac, outputs = jax.vmap(one, (_SEGMENT_AXES, 0))(data, offsets)  # (S, L+1, 6, n+6)
+    output, continuity = _residuals(outputs, data, weights, offsets)
+    rows = output.shape[1] * 6
+    w_out = _output_weights(data, weights)[:, None]
+    jac_out = jac * w_out
+    eye = jnp.eye(segments, dtype=z.dtype)
+    blocks = jnp.einsum("kl,krc->krlc", eye, jac_out[..., n:].reshape(segments, rows, 6))
+    j_output = jnp.concatenate(
+        [
+            jac_out[..., :n].reshape(segments * rows, n),
+            blocks.reshape(segments * rows, 6 * segments),
+        ],
+        1,
+    )
+    w_c = (weights.continuity / _sigmas(weights))[:, None]
+    end = jac[:-1, -1] * w_c  # (S - 1, 6, n + 6)
+    same = jnp.einsum("kl,kic->kilc", jnp.eye(segments - 1, segments, dtype=z.dtype), end[..., n:])
+    following = jnp.einsum(
+        "kl,ic->kilc",
+        jnp.eye(segments - 1, segments, 1, dtype=z.dtype),
+        -weights.continuity * jnp.eye(6, dtype=z.dtype),
+    )
+    j_continuity = jnp.concatenate(
+        [end[..., :n].reshape(-1, n), (same + following).reshape(-1, 6 * segments)], 1
+    )
+    residual = jnp.concatenate([output.ravel(), continuity.ravel()])
+    return residual, jnp.concatenate([j_output, j_continuity]), outputs[..., :3]
+
+
+def solve(
+    model,
+    parametrization: Parametrization,
+    data: Shooting,
+    weights: Weights,
+    z0,
+    replay=None,
+    *,
+    options: Options,
+    max_iterations: int = 40,
+    first: str = "states",
+):
+    """Minimizes the multiple-shooting output error from `z0 = (u, offsets)` by
+    Levenberg-Marquardt on the compiled `evaluate` (see `optimize.levenberg_marquardt`).
+
+    Two stages, then everything together: `first="states"` fits the segment start
+    states with the parameters held (the right start from a good parameter guess,
+    e.g. the equation error's: measured start states are noisy, and open-loop
+    segments from them can run away); `first="parameters"` fits the parameters
+    with the starts held at the measured states (the right start far from the
+    solution on clean data: freeing the starts at once lets them absorb what the
+    parameters should explain, the damping over short segments, and the
+    iteration wanders).
+
+    Returns:
+      `(solution, residual, jacobian, simulated theta (S, L + 1, 3))` at the end;
+      `solution.iterations` counts both stages.
+    """
+
+    def run(z):
+        r, j, _ = evaluate(
+            model, parametrization, data, weights, jnp.asarray(z), replay, options=options
+        )
+        return np.asarray(r, np.float64), np.asarray(j, np.float64)
+
+    if first not in ("states", "parameters"):
+        raise ValueError(f"first must be 'states' or 'parameters', got {first!r}")
+    z0 = np.asarray(z0, np.float64)
+    parameters = np.zeros(z0.size, bool)
+    parameters[: parametrization.size] = True
+    limit = np.where(parameters, 1.0, np.inf)
+    stage_free = parameters if first == "parameters" else ~parameters
+    stage, _, _ = levenberg_marquardt(
+        run, z0, stage_free, limit, max_iterations=max_iterations, tolerance=1e-6
+    )
+    solution, r, j = levenberg_marquardt(run, stage.x, None, limit, max_iterations=max_iterations)
+    _, _, theta = evaluate(
+        model, parametrization, data, weights, jnp.asarray(solution.x), replay, options=options
+    )
+    solution = solution._replace(iterations=stage.iterations + solution.iterations)
+    return solution, r, j, np.asarray(theta)
 
 
 @functools.partial(jax.jit, static_argnames=("options", "max_iterations"))
-def solve(
+def solve_lbfgs(
     model,
     parametrization: Parametrization,
     data: Shooting,
@@ -296,30 +444,7 @@ def solve(
     options: Options,
     max_iterations: int = 300,
 ) -> Solution:
-    """Minimizes the multiple-shooting output error from `z0 = (u, offsets)`,
-    preconditioned by `scale` (see `optimize.minimize`); vmaps over datasets."""
+    """The same minimization with optax's L-BFGS in one jitted loop (vmaps over
+    datasets, but compiles the gradient through the scan twice: slow on CPU)."""
     fun = functools.partial(residuals, model, options, parametrization, data, weights, replay)
     return minimize(fun, z0, scale, max_iterations=max_iterations)
-
-
-@functools.partial(jax.jit, static_argnames=("options",))
-def jacobian(model, parametrization, data, weights, z, replay=None, *, options: Options):
-    """`d residuals / d z`, for the Fisher information."""
-    fun = functools.partial(residuals, model, options, parametrization, data, weights, replay)
-    return jax.jacfwd(fun)(z)
-
-
-@functools.partial(jax.jit, static_argnames=("options",))
-def evaluate(model, parametrization, data, weights, z, replay=None, *, options: Options):
-    """`(residuals, simulated theta (S, L + 1, 3))` at `z`, for reports and plots."""
-    segments = data.theta.shape[0]
-    u, offsets = split(parametrization, z, segments)
-    params = parametrization.params(u)
-    theta0 = data.theta[:, 0] + weights.theta * offsets[:, :3]
-    rate0 = data.theta_rate[:, 0] + weights.theta_rate * offsets[:, 3:]
-    run = functools.partial(simulate_segment, model, params, options=options, replay=replay)
-    theta, _ = jax.vmap(lambda *a: run(*a[:6], dt=data.dt))(
-        theta0, rate0, data.start_pose, data.times, data.torques, data.start_time
-    )
-    fun = functools.partial(residuals, model, options, parametrization, data, weights, replay)
-    return fun(z), unwrap_near(theta, data.theta)

@@ -2,9 +2,12 @@
 
 The estimators optimize an unconstrained vector `u` of the free fields of
 `rrr3jax.params.Inertia`; every other field keeps its prior (config) value.
-Masses, inertias and damping are `scale * exp(u)`, positive by construction,
-with `scale` the prior value (so `u = 0` is the prior and `u` is a relative
-change); COM fractions are free reals, `prior + 0.5 u`.
+Masses and inertias are `scale * exp(u)`, positive by construction, with
+`scale` the prior value (so `u = 0` is the prior and `u` a relative change).
+COM fractions and the joint damping are free reals, `prior + scale * u`: the
+damping is weakly determined over short output-error segments, and a log
+parametrization lets the optimizer drive it towards zero, where its gradient
+vanishes and it cannot come back.
 
 Not every set of free fields is identifiable: the rotor and the proximal
 link's own inertia enter only through their sum, and the platform mass cannot
@@ -27,6 +30,7 @@ from rrr3jax.params import Inertia, RobotParams
 
 COM_FIELDS = ("proximal_com", "distal_com")
 COM_SCALE = 0.5
+LINEAR_FIELDS = (*COM_FIELDS, "joint_damping")
 # Starting magnitudes where the prior of a positive field is zero.
 FALLBACK_SCALE = {
     "rotor": 1e-2,
@@ -69,7 +73,8 @@ class Parametrization:
     Attributes:
       free: names of the free `Inertia` fields, in `Inertia` order (static).
       prior: the robot whose other fields are kept.
-      scale: one array per free field, the value at `u = 0` (positive fields).
+      scale: one array per free field: the value at `u = 0` (log fields), or the
+        change per unit of `u` (linear fields).
     """
 
     free: tuple[str, ...] = dataclasses.field(metadata=dict(static=True))
@@ -99,8 +104,8 @@ class Parametrization:
         """The free fields' values for `u` (n,)."""
         values = {}
         for field, scale, part in zip(self.free, self.scale, self._split(u), strict=True):
-            if field in COM_FIELDS:
-                values[field] = getattr(self.prior.inertia, field) + COM_SCALE * part
+            if field in LINEAR_FIELDS:
+                values[field] = getattr(self.prior.inertia, field) + scale * part
             else:
                 values[field] = scale * jnp.exp(part)
         return values
@@ -116,12 +121,12 @@ class Parametrization:
 
     def raw(self, params: RobotParams) -> Array:
         """`u` (n,) of the free fields of `params` (the inverse of `params`); positive
-        fields must be positive."""
+        fields must be positive (they are clipped to 1e-12 of their scale)."""
         parts = []
         for field, scale in zip(self.free, self.scale, strict=True):
             value = getattr(params.inertia, field)
-            if field in COM_FIELDS:
-                parts.append((value - getattr(self.prior.inertia, field)) / COM_SCALE)
+            if field in LINEAR_FIELDS:
+                parts.append((value - getattr(self.prior.inertia, field)) / scale)
             else:
                 parts.append(jnp.log(jnp.maximum(value / scale, 1e-12)))
         return jnp.concatenate([jnp.ravel(p) for p in parts])

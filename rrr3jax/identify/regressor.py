@@ -67,7 +67,7 @@ def linear_names(model) -> tuple[str, ...]:
         if model.reading != "eq31":
             raise ValueError(
                 f"the paper model's reading {model.reading!r} is not linear in the inertial "
-                "parameters: use reading = \"eq31\" for least squares, or a gradient estimator"
+                'parameters: use reading = "eq31" for least squares, or a gradient estimator'
             )
         return PAPER_NAMES
     return FULL_NAMES

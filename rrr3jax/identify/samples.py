@@ -81,7 +81,9 @@ def poses_from_joints(
     ):
         candidates = assembly_modes(geometry, theta[0])
         best, distance = None, np.inf
-        for pose, valid in zip(np.asarray(candidates.poses), np.asarray(candidates.valid)):
+        for pose, valid in zip(
+            np.asarray(candidates.poses), np.asarray(candidates.valid), strict=True
+        ):
             if valid and np.all(np.asarray(working_modes_of(geometry, pose, theta[0])) == modes):
                 d = np.linalg.norm(pose - np.asarray(guess))
                 best, distance = (pose, d) if d < distance else (best, distance)
@@ -121,7 +123,7 @@ def prepare(
     guess,
     *,
     method: str = "spline",
-    smoothing: float | None = 0.0,
+    smoothing=0.0,
     source: str = "<arrays>",
     csv_rows: bool = False,
 ) -> Samples:
@@ -142,7 +144,8 @@ def prepare(
     )
     if data.theta_accel is not None:
         accel = data.theta_accel
-    if data.theta_rate is not None and smoothing == 0.0:
+    exact = smoothing is not None and np.all(np.asarray(smoothing) == 0)
+    if data.theta_rate is not None and exact:
         rate = data.theta_rate
     theta, rate, accel = (jnp.asarray(v, dtype) for v in (theta, rate, accel))
     tau = jnp.zeros_like(theta) if data.tau is None else jnp.asarray(data.tau, dtype)

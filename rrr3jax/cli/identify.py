@@ -1,0 +1,109 @@
+"""`rrr3jax identify CONFIG --data TRAJ.csv --out DIR`: estimate the inertial parameters."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from rrr3jax.cli.common import add_config_argument, load
+
+
+def add_arguments(parser) -> None:
+    add_config_argument(parser)
+    parser.add_argument(
+        "--data", type=Path, required=True, metavar="TRAJ.csv",
+        help="trajectory: t, theta1..3 [, thetadot1..3, thetaddot1..3, tau1..3]",
+    )  # fmt: skip
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    parser.add_argument(
+        "--estimators", default="least_squares,equation_error,output_error",
+        help="comma-separated: least_squares, equation_error, output_error (default: all)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--free", nargs="+", metavar="FIELD",
+        help="inertia fields to estimate (default: one per identifiable combination)",
+    )  # fmt: skip
+    parser.add_argument("--noise-theta", type=float, default=0.0, help="angle noise std [rad]")
+    parser.add_argument("--noise-rate", type=float, default=0.0, help="rate noise std [rad/s]")
+    parser.add_argument("--noise-tau", type=float, default=0.0, help="torque noise std [N m]")
+    parser.add_argument(
+        "--derivative", choices=("spline", "central"), default="spline",
+        help="how missing rates and accelerations are computed",
+    )  # fmt: skip
+    parser.add_argument(
+        "--smoothing", default="0",
+        help="smoothing-spline penalty: 0 interpolates (noiseless data), 'gcv' chooses it",
+    )  # fmt: skip
+    parser.add_argument("--segment", type=float, default=0.1, help="output-error segment [s]")
+    parser.add_argument(
+        "--control", choices=("continuous", "sampled"), default="continuous",
+        help="how the measured torques are replayed (sampled: zero-order hold)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--replay-controller", action="store_true",
+        help="output error drives the model with the config's controller, not the torques",
+    )  # fmt: skip
+    parser.add_argument("--force", action="store_true", help="write into a non-empty DIR")
+
+
+def _smoothing(text: str) -> float | None:
+    if text.strip().lower() == "gcv":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"--smoothing {text!r}: give a number >= 0 or 'gcv'") from None
+    if not value >= 0:
+        raise ValueError(f"--smoothing {text!r}: give a number >= 0 or 'gcv'")
+    return value
+
+
+def run(args) -> int:
+    from rrr3jax.cli.common import output_folder
+    from rrr3jax.identify import Noise, identify, read_measurements
+    from rrr3jax.identify.report import write_report
+
+    estimators = tuple(e.strip() for e in args.estimators.split(",") if e.strip())
+    smoothing = _smoothing(args.smoothing)
+    for name, value in (
+        ("theta", args.noise_theta),
+        ("rate", args.noise_rate),
+        ("tau", args.noise_tau),
+    ):
+        if not value >= 0:
+            raise ValueError(f"--noise-{name} {value}: a standard deviation must be >= 0")
+    if not args.out.parent.is_dir():
+        raise ValueError(
+            f"{args.out}: the folder {args.out.parent} does not exist; create it first"
+        )
+    if args.out.exists() and any(args.out.iterdir()) and not args.force:
+        raise ValueError(f"{args.out} exists and is not empty; pass --force to write into it")
+    config = load(args)
+    data = read_measurements(args.data)
+    noise = Noise(args.noise_theta, args.noise_rate, args.noise_tau)
+    start = time.perf_counter()
+    result = identify(
+        config, data, estimators=estimators, free=args.free, noise=noise if any(noise) else None,
+        derivative=args.derivative, smoothing=smoothing, segment_duration=args.segment,
+        control=args.control, replay_controller=args.replay_controller,
+        source=str(args.data), csv_rows=True,
+    )  # fmt: skip
+    elapsed = time.perf_counter() - start
+    folder = output_folder(args.out, args.force)
+    header = (
+        f"# Identification of {Path(config.source).name} from {args.data.name}\n\n"
+        f"{data.t.size} samples over {data.t[-1] - data.t[0]:g} s, "
+        f"{config.model.kind} model, estimators: {', '.join(estimators)}; {elapsed:.1f} s.\n"
+    )
+    paths = write_report(folder, result, header=header)
+    report = result.identifiability
+    if report is not None:
+        print(f"regressor rank {report.rank} of {len(report.names)}; base parameters:")
+        for expression in report.expressions:
+            print(f"  {expression}")
+    for method, estimate in result.estimates.items():
+        print(f"{method}: {estimate.iterations} iterations, loss {estimate.loss:.3g}, "
+              f"{estimate.seconds:.1f} s")  # fmt: skip
+    for path in paths:
+        print(f"wrote {path}")
+    return 0
