@@ -51,7 +51,9 @@ def _constants(params, gains, reference, actuation):
             f"inv_l2{c}": 1.0 / l2[c],
             f"mode{c}": g.working_modes[c],
             f"center{c}": jnp.arctan2(to_center[1], to_center[0]),
-            f"a{c}": i.rotor[c] + i.proximal_inertia[c] + i.proximal_mass[c] * r1[c] ** 2
+            f"a{c}": i.rotor[c]
+            + i.proximal_inertia[c]
+            + i.proximal_mass[c] * r1[c] ** 2
             + i.distal_mass[c] * l1[c] ** 2,
             f"b{c}": i.distal_inertia[c] + i.distal_mass[c] * r2[c] ** 2,
             f"cc{c}": i.distal_mass[c] * l1[c] * r2[c],
@@ -64,7 +66,11 @@ def _constants(params, gains, reference, actuation):
             f"limit{c}": actuation.torque_limit[c],
         }
     k |= dict(
-        gx=params.gravity[0], gy=params.gravity[1], mp=i.platform_mass, izz=i.platform_inertia
+        one=i.platform_mass / i.platform_mass,  # a runtime 1 XLA cannot fold (_materialize)
+        gx=params.gravity[0],
+        gy=params.gravity[1],
+        mp=i.platform_mass,
+        izz=i.platform_inertia,
     )
     return k
 
@@ -88,8 +94,19 @@ def _chain_geometry(k, c, x, y, cos_phi, sin_phi):
     ux = (dx - l1 * ct) * k[f"inv_l2{c}"]  # e(psi) = (C - B) / l2
     uy = (dy - l1 * st) * k[f"inv_l2{c}"]
     reached = (reach <= l1 + l2) & (reach >= jnp.abs(l1 - l2))
-    return dict(dx=dx, dy=dy, ox=ox, oy=oy, ct=ct, st=st, ux=ux, uy=uy, cos_g=cos_g,
-                sin_g=sin_g, reached=reached)
+    return dict(
+        dx=dx,
+        dy=dy,
+        ox=ox,
+        oy=oy,
+        ct=ct,
+        st=st,
+        ux=ux,
+        uy=uy,
+        cos_g=cos_g,
+        sin_g=sin_g,
+        reached=reached,
+    )
 
 
 def _theta(k, c, geo):
@@ -99,16 +116,32 @@ def _theta(k, c, geo):
     return heading + shift + k[f"mode{c}"] * jnp.arctan2(geo["sin_g"], geo["cos_g"])
 
 
+BARRIERS = {"phi", "rates"}
+"""Where `_materialize` acts (names below); the default measured best (see bound.py)."""
+
+
+def _materialize(k, name, tree):
+    """Makes XLA compute `tree` once and store it, instead of copying the arithmetic that
+    produces it into every fusion that reads it (XLA's CPU fusion duplicates cheap
+    producers, and sin/cos too, into each consumer: without this, one step of the batch
+    ran 21 000 multiplies and 54 sines per robot instead of 5 300 and 5). A division is
+    "expensive" to XLA, so it is not duplicated; `k["one"]` is a 1 XLA cannot fold.
+    `lax.optimization_barrier` does not do this on CPU (measured)."""
+    if name not in BARRIERS:
+        return tree
+    return jax.tree_util.tree_map(lambda v: v / k["one"], tree)
+
+
 def _rates(k, state):
     """Pose acceleration (3 scalars) and actuator power of the closed loop at `state`."""
-    x, y, phi, xd, yd, phid = state
-    cos_phi, sin_phi = jnp.cos(phi), jnp.sin(phi)
+    x, y, phi, xd, yd, phid = _materialize(k, "state", state)
+    cos_phi, sin_phi = _materialize(k, "phi", (jnp.cos(phi), jnp.sin(phi)))
     mass = [[0.0] * 3 for _ in range(3)]
     mass[0][0], mass[1][1], mass[2][2] = k["mp"], k["mp"], k["izz"]
     rhs = [k["mp"] * k["gx"], k["mp"] * k["gy"], 0.0]  # J^T tau - b_X, completed below
     power = 0.0
     for c in range(3):
-        geo = _chain_geometry(k, c, x, y, cos_phi, sin_phi)
+        geo = _materialize(k, "geometry", _chain_geometry(k, c, x, y, cos_phi, sin_phi))
         ct, st, ux, uy, ox, oy = (geo[n] for n in ("ct", "st", "ux", "uy", "ox", "oy"))
         l1, l2 = k[f"l1{c}"], k[f"l2{c}"]
         k00, k10 = -l1 * st, l1 * ct  # K = [l1 perp(e_theta), l2 perp(e_psi)]
@@ -117,6 +150,7 @@ def _rates(k, state):
         # G = -K^-1 P, P = [-I, -perp(R c)]: rows d(theta, psi)/dX
         g0 = (k11 * inv_det, -k01 * inv_det, -(k11 * oy + k01 * ox) * inv_det)
         g1 = (-k10 * inv_det, k00 * inv_det, (k10 * oy + k00 * ox) * inv_det)
+        g0, g1 = _materialize(k, "jacobian", (g0, g1))
         theta_rate = g0[0] * xd + g0[1] * yd + g0[2] * phid
         psi_rate = g1[0] * xd + g1[1] * yd + g1[2] * phid
         bias_x = -l1 * ct * theta_rate**2 - l2 * ux * psi_rate**2 + ox * phid**2
@@ -145,7 +179,8 @@ def _rates(k, state):
             for col in range(r, 3):
                 mass[r][col] = mass[r][col] + mg0 * g0[col] + mg1 * g1[col]
             rhs[r] = rhs[r] + g0[r] * (rhs_t + tau) + g1[r] * rhs_p
-    return _solve_symmetric3(mass, rhs), power
+    mass, rhs = _materialize(k, "mass", (mass, rhs))
+    return _materialize(k, "rates", (_solve_symmetric3(mass, rhs), power))
 
 
 def _solve_symmetric3(m, b):
@@ -167,7 +202,7 @@ def _solve_symmetric3(m, b):
 
 def _status(k, state, threshold):
     x, y, phi = state[:3]
-    cos_phi, sin_phi = jnp.cos(phi), jnp.sin(phi)
+    cos_phi, sin_phi = _materialize(k, "phi", (jnp.cos(phi), jnp.sin(phi)))
     margin, reached = None, None
     for c in range(3):
         geo = _chain_geometry(k, c, x, y, cos_phi, sin_phi)
@@ -178,9 +213,18 @@ def _status(k, state, threshold):
     return jnp.where(reached, status, NOT_ASSEMBLED).astype(jnp.int32)
 
 
-def final_state(params, gains, reference, initial_pose, initial_pose_rate, actuation, dt,
-                *, num_steps, type_i_threshold=0.1):
-    """`(Phase(pose, pose_rate), work, status)` after `num_steps` RK4 steps of `dt` [s]."""
+def make_step(
+    params,
+    gains,
+    reference,
+    initial_pose,
+    initial_pose_rate,
+    actuation,
+    dt,
+    *,
+    type_i_threshold=0.1,
+):
+    """`(advance, carry0)`: one RK4 step with status and freeze, and the initial carry."""
     k = _constants(params, gains, reference, actuation)
     dtype = initial_pose.dtype
     dt = jnp.asarray(dt, dtype)
@@ -189,26 +233,58 @@ def final_state(params, gains, reference, initial_pose, initial_pose_rate, actua
         accel, power = _rates(k, state)
         return (*state[3:6], *accel, power)
 
-    def advance(carry, _):
+    def advance(carry, _=None):
         state, work, status = carry
         full = (*state, work)
         k1 = field(state)
-        k2 = field(tuple(s + 0.5 * dt * r for s, r in zip(full, k1))[:6])
-        k3 = field(tuple(s + 0.5 * dt * r for s, r in zip(full, k2))[:6])
-        k4 = field(tuple(s + dt * r for s, r in zip(full, k3))[:6])
+        k2 = field(tuple(s + 0.5 * dt * r for s, r in zip(full, k1, strict=True))[:6])
+        k3 = field(tuple(s + 0.5 * dt * r for s, r in zip(full, k2, strict=True))[:6])
+        k4 = field(tuple(s + dt * r for s, r in zip(full, k3, strict=True))[:6])
         new = tuple(
             s + dt * (r1 / 6 + r2 / 3 + r3 / 3 + r4 / 6)
-            for s, r1, r2, r3, r4 in zip(full, k1, k2, k3, k4)
+            for s, r1, r2, r3, r4 in zip(full, k1, k2, k3, k4, strict=True)
         )
         finite = jnp.all(jnp.isfinite(jnp.stack(new[:6])))
         new_status = jnp.where(finite, _status(k, new[:6], type_i_threshold), NON_FINITE)
         stop = (status != OK) | (new_status != OK)
-        kept = tuple(jnp.where(stop, old, n) for old, n in zip(full, new))
-        return (kept[:6], kept[6], jnp.where(status != OK, status, new_status)), None
+        kept = tuple(jnp.where(stop, old, n) for old, n in zip(full, new, strict=True))
+        return (kept[:6], kept[6], jnp.where(status != OK, status, new_status))
 
     state0 = (*initial_pose, *initial_pose_rate)
-    status0 = _status(k, state0, type_i_threshold)
-    (state, work, status), _ = jax.lax.scan(
-        advance, (state0, jnp.zeros((), dtype), status0), None, length=num_steps
+    carry0 = (state0, jnp.zeros((), dtype), _status(k, state0, type_i_threshold))
+    return advance, carry0
+
+
+def final_state(
+    params,
+    gains,
+    reference,
+    initial_pose,
+    initial_pose_rate,
+    actuation,
+    dt,
+    *,
+    num_steps,
+    type_i_threshold=0.1,
+    save=False,
+):
+    """`(Phase(pose, pose_rate), work, status)` after `num_steps` RK4 steps of `dt` [s];
+    with `save`, also the poses (num_steps, 3) after every step."""
+    advance, carry0 = make_step(
+        params,
+        gains,
+        reference,
+        initial_pose,
+        initial_pose_rate,
+        actuation,
+        dt,
+        type_i_threshold=type_i_threshold,
     )
-    return Phase(jnp.stack(state[:3]), jnp.stack(state[3:])), work, status
+
+    def body(carry, _):
+        carry = advance(carry)
+        return carry, (jnp.stack(carry[0][:3]) if save else None)
+
+    (state, work, status), poses = jax.lax.scan(body, carry0, None, length=num_steps)
+    final = (Phase(jnp.stack(state[:3]), jnp.stack(state[3:])), work, status)
+    return (*final, poses) if save else final

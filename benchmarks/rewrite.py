@@ -70,7 +70,7 @@ def _evaluate(jaxpr: core.Jaxpr, consts, *args):
     return [read(v) for v in jaxpr.outvars]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _rewrite_cached(closed: core.ClosedJaxpr) -> core.ClosedJaxpr:
     avals = [v.aval for v in closed.jaxpr.invars]
     return jax.make_jaxpr(functools.partial(_evaluate, closed.jaxpr, closed.consts))(*avals)

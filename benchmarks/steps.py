@@ -80,8 +80,18 @@ def initial_carry(model, params, initial_pose, initial_pose_rate):
 
 
 def final_state(
-    model, controller, params, gains, reference, initial_pose, initial_pose_rate, actuation, dt,
-    *, num_steps, part="full",
+    model,
+    controller,
+    params,
+    gains,
+    reference,
+    initial_pose,
+    initial_pose_rate,
+    actuation,
+    dt,
+    *,
+    num_steps,
+    part="full",
 ):
     """The model state after `num_steps` steps of `part`, for one robot (vmap it)."""
     carry = initial_carry(model, params, initial_pose, initial_pose_rate)

@@ -1,0 +1,412 @@
+"""`throughput.md` and `throughput.png` from `results/throughput_*.json`, with the targets.
+
+Targets (checked here, reported as PASS/FAIL, never asserted by tests):
+- the fast full formulation (`TaskModel`, float64) at 10x or more of MuJoCo's
+  throughput (nthread = 2) at every batch of 1024 and up;
+- the robust one (`ConstrainedModel`, float64) at 3x or more there;
+- the gradient of the 1 s rollout loss (13 leaves) at most 4x the forward time;
+- compile time (trace + lower + XLA compile) at most 5 s, at batch 1024, float64;
+- two host devices at least 1.8x one, at the largest batch measured;
+- the gradient's memory at 1e5 steps under 2 GB (XLA temp + arguments + outputs).
+"""
+
+from __future__ import annotations
+
+import json
+
+from common import DT, RESULTS
+
+TARGET_BATCH = 1024
+
+
+def _load(name: str) -> dict | None:
+    path = RESULTS / f"throughput_{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _fmt(value, digits=3) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, str):
+        return value
+    return f"{value:.{digits}g}"
+
+
+def _label(row: dict) -> str:
+    if row["simulator"].startswith("rrr3jax"):
+        return f"{row['simulator']} {row['dtype']}"
+    if row["simulator"] == "mujoco":
+        return f"mujoco nthread={row['nthread']}"
+    return row["simulator"]
+
+
+def _rows(*payloads) -> list[dict]:
+    return [row for p in payloads if p for row in p["rows"] if row.get("devices", 1) == 1]
+
+
+def _throughput_table(rows) -> list[str]:
+    batches = sorted({r["batch"] for r in rows})
+    labels = list(dict.fromkeys(_label(r) for r in rows))
+    lines = [
+        "| simulator | " + " | ".join(f"B = {b}" for b in batches) + " |",
+        "|---|" + "---:|" * len(batches),
+    ]
+    for label in labels:
+        cells = []
+        for b in batches:
+            match = [r for r in rows if _label(r) == label and r["batch"] == b]
+            cells.append(
+                f"{match[0]['robot_steps_per_s']:.3g} ({match[0]['robot_s_per_wall_s']:.3g})"
+                if match
+                else "-"
+            )
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _ratio(rows, simulator, dtype, batch, against) -> float | None:
+    mine = [
+        r
+        for r in rows
+        if r["simulator"] == simulator and r.get("dtype") == dtype and r["batch"] == batch
+    ]
+    theirs = [r for r in against if r["batch"] == batch]
+    if not mine or not theirs:
+        return None
+    return mine[0]["robot_steps_per_s"] / theirs[0]["robot_steps_per_s"]
+
+
+def _gradient_label(row: dict) -> str:
+    return f"{row['kind']} {row['mode']}-mode checkpoint={row['checkpoint']} B={row['batch']}"
+
+
+def _verdict(ok: bool | None) -> str:
+    return "n/a" if ok is None else ("PASS" if ok else "FAIL")
+
+
+def targets(grid, mujoco, gradients, devices, memory) -> list[str]:
+    lines = []
+    rows = _rows(grid)
+    mj = [r for r in (mujoco or {"rows": []})["rows"] if r.get("nthread") == 2]
+    big = sorted({r["batch"] for r in mj if r["batch"] >= TARGET_BATCH})
+    for simulator, needed in (("rrr3jax-task", 10.0), ("rrr3jax-constrained", 3.0)):
+        for dtype in ("float64", "float32"):
+            ratios = {b: _ratio(rows, simulator, dtype, b, mj) for b in big}
+            known = [v for v in ratios.values() if v is not None]
+            ok = (min(known) >= needed) if known else None
+            tag = "" if dtype == "float64" else " (float32, for information)"
+            lines.append(
+                f"- {_verdict(ok)}: {simulator} >= {needed:g}x MuJoCo at batch >= "
+                f"{TARGET_BATCH}{tag}: "
+                + ", ".join(f"B={b}: {_fmt(v, 2)}x" for b, v in ratios.items())
+            )
+    proto = {b: _ratio(rows, "rrr3jax-fast_task", "float64", b, mj) for b in big}
+    lines.append(
+        "- (prototype, not rrr3jax) benchmarks/fast_task.py float64 against MuJoCo: "
+        + ", ".join(f"B={b}: {_fmt(v, 2)}x" for b, v in proto.items())
+    )
+    if gradients:
+        for row in gradients["rows"]:
+            if "gradient_over_forward" in row:
+                lines.append(
+                    f"- {_verdict(row['gradient_over_forward'] <= 4.0)}: gradient <= 4x "
+                    f"forward ({_gradient_label(row)}): "
+                    f"{row['gradient_over_forward']:.2f}x ({row['gradient_s']:.3g} s "
+                    f"against {row['forward_s']:.3g} s)"
+                )
+    compile_rows = [r for r in rows if r["batch"] == TARGET_BATCH and r["dtype"] == "float64"]
+    for r in compile_rows:
+        total = r["lower_s"] + r["compile_s"]
+        lines.append(
+            f"- {_verdict(total <= 5.0)}: compile <= 5 s ({r['simulator']} float64, "
+            f"B={TARGET_BATCH}): {total:.1f} s (trace+lower {r['lower_s']:.1f} s, "
+            f"XLA {r['compile_s']:.1f} s)"
+        )
+    if devices:
+        two = [r for r in devices["rows"] if r["devices"] == 2]
+        largest = max((r["batch"] for r in two), default=None)
+        for r in two:
+            if r["batch"] == largest:
+                lines.append(
+                    f"- {_verdict(r['speedup_over_one_device'] >= 1.8)}: 2 devices >= "
+                    f"1.8x one ({r['simulator']}, B={largest}): "
+                    f"{r['speedup_over_one_device']:.2f}x"
+                )
+    if memory:
+        for r in memory["rows"]:
+            if r["num_steps"] == 100000:
+                lines.append(
+                    f"- {_verdict(r['total_bytes'] < 2e9)}: gradient memory at 1e5 steps "
+                    f"< 2 GB (checkpoint={r['checkpoint']}, save_every={r['save_every']}): "
+                    f"{r['total_bytes'] / 1e6:.0f} MB"
+                )
+    return lines
+
+
+def _plot(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(8, 5.5))
+    for label in dict.fromkeys(_label(r) for r in rows):
+        mine = sorted((r["batch"], r["robot_steps_per_s"]) for r in rows if _label(r) == label)
+        batches, values = zip(*mine, strict=True)
+        style = "-" if "rrr3jax" in label else "--"
+        axis.plot(batches, values, style, marker="o", label=label)
+    axis.set_xscale("log")
+    axis.set_yscale("log")
+    axis.set_xlabel("batch (robots)")
+    axis.set_ylabel("robot-steps per wall second (RK4, dt = 1 ms)")
+    secondary = axis.secondary_yaxis("right", functions=(lambda s: s * DT, lambda r: r / DT))
+    secondary.set_ylabel("robot-seconds per wall second")
+    axis.grid(True, which="both", alpha=0.3)
+    axis.legend(fontsize=7, loc="lower right")
+    axis.set_title("Throughput on 2 CPU cores: closed-loop PD, 1 s, RK4")
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def write() -> str:
+    grid, mujoco, numpy_, devices = (_load(n) for n in ("grid", "mujoco", "numpy", "devices"))
+    accuracy, gradients, memory, bound = (
+        _load(n) for n in ("accuracy", "gradients", "memory", "bound")
+    )
+    lines = ["# Throughput on this machine", ""]
+    for name, payload in (
+        ("grid", grid),
+        ("devices", devices),
+        ("mujoco", mujoco),
+        ("numpy", numpy_),
+        ("accuracy", accuracy),
+        ("gradients", gradients),
+        ("memory", memory),
+        ("bound", bound),
+    ):
+        if payload:
+            lines.append(
+                f"- `{name}`: `{payload['command']}`, load average "
+                f"{payload['load_average_before']} before, "
+                f"{payload['load_average_after']} after, {payload['wall_s']:.0f} s"
+                + (" (quick)" if payload.get("quick") else "")
+            )
+    lines += ["", "## Targets", ""] + targets(grid, mujoco, gradients, devices, memory)
+    rows = _rows(grid, mujoco, numpy_)
+    if rows:
+        lines += [
+            "",
+            "## Throughput: robot-steps per second (robot-seconds per wall second)",
+            "",
+            "One device (rrr3jax) or nthread = 2 (MuJoCo); float64 unless named; median "
+            "over repeats; NumPy/SciPy rows are what was run (no extrapolation).",
+            "",
+        ]
+        lines += _throughput_table(rows) + ["", "![throughput](throughput.png)", ""]
+        _plot(rows, RESULTS / "throughput.png")
+    if grid:
+        lines += [
+            "## Compile time [s] (trace+lower + XLA compile)",
+            "",
+            "| simulator | "
+            + " | ".join(f"B = {b}" for b in sorted({r["batch"] for r in grid["rows"]}))
+            + " |",
+            "|---|" + "---:|" * len({r["batch"] for r in grid["rows"]}),
+        ]
+        for label in dict.fromkeys(_label(r) for r in grid["rows"]):
+            cells = [
+                f"{r['lower_s']:.1f}+{r['compile_s']:.1f}"
+                for r in sorted(grid["rows"], key=lambda r: r["batch"])
+                if _label(r) == label
+            ]
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        wrong = [r for r in grid["rows"] if r["dtype"] != r["state_dtype"]]
+        for r in wrong:
+            lines.append(
+                f"\nNote: {r['simulator']} asked for {r['dtype']} ran in {r['state_dtype']}."
+            )
+        lines.append("")
+    if devices:
+        lines += [
+            "## One device against two host devices (same process)",
+            "",
+            "| simulator | batch | 1 device [steps/s] | 2 devices [steps/s] | speedup |"
+            " cpu/wall 1 | cpu/wall 2 |",
+            "|---|---:|---:|---:|---:|---:|---:|",
+        ]
+        for two in (r for r in devices["rows"] if r["devices"] == 2):
+            one = next(
+                r
+                for r in devices["rows"]
+                if r["devices"] == 1
+                and r["simulator"] == two["simulator"]
+                and r["batch"] == two["batch"]
+            )
+            lines.append(
+                f"| {two['simulator']} | {two['batch']} | {one['robot_steps_per_s']:.3g}"
+                f" | {two['robot_steps_per_s']:.3g} | {two['speedup_over_one_device']:.2f}"
+                f" | {one['cpu_per_wall']} | {two['cpu_per_wall']} |"
+            )
+        lines.append("")
+    if accuracy:
+        lines += [
+            "## Accuracy at dt = 1 ms over 1 s",
+            "",
+            f"Reference: {accuracy['reference']}; {accuracy['samples']} samples (every 1 ms).",
+            "",
+            "| simulator | max joint-angle error [rad] | at 1 s [rad] |",
+            "|---|---:|---:|",
+        ]
+        for name, r in accuracy["results"].items():
+            lines.append(
+                f"| {name} | {r['max_theta_error_rad']:.2e} | {r['final_theta_error_rad']:.2e} |"
+            )
+        lines.append("")
+    if gradients:
+        lines += [
+            "## Gradients of the 1 s rollout loss in 13 leaves",
+            "",
+            f"Loss: {gradients['loss']}; leaves: {', '.join(gradients['rows'][0]['leaves'])}.",
+            "",
+            "| variant | forward [s] | gradient [s] | gradient / forward | compile fwd+grad [s] |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        for r in (r for r in gradients["rows"] if "gradient_over_forward" in r):
+            lines.append(
+                f"| {_gradient_label(r)} | {r['forward_s']:.3g} | {r['gradient_s']:.3g} | "
+                f"{r['gradient_over_forward']:.2f} | {r['forward_compile_s']:.1f}+"
+                f"{r['gradient_compile_s']:.1f} |"
+            )
+        lines += [
+            "",
+            "Central finite differences (26 rollouts in one batch):",
+            "",
+            "| simulator | 26 rollouts [s] | max abs difference / max abs gradient |",
+            "|---|---:|---:|",
+        ]
+        for r in (r for r in gradients["rows"] if "fd26_batched_s" in r):
+            difference = r.get(
+                "fd_relative_difference", r.get("relative_difference_to_task_autodiff")
+            )
+            against = (
+                "FD against its autodiff"
+                if "fd_relative_difference" in r
+                else ("MuJoCo FD against rrr3jax-task autodiff")
+            )
+            lines.append(
+                f"| {r['kind']} | {r['fd26_batched_s']:.3g} | {_fmt(difference)} ({against}) |"
+            )
+        lines.append("")
+    if memory:
+        lines += [
+            "## Gradient memory against the horizon (XLA memory analysis)",
+            "",
+            "| steps | checkpoint | save_every | temp [MB] | total [MB] | compile [s] | run [s] |",
+            "|---:|---|---:|---:|---:|---:|---:|",
+        ]
+        for r in memory["rows"]:
+            lines.append(
+                f"| {r['num_steps']} | {r['checkpoint']} | {r['save_every']} | "
+                f"{r['temp_size_in_bytes'] / 1e6:.1f} | {r['total_bytes'] / 1e6:.1f} | "
+                f"{r['compile_s']:.1f} | {_fmt(r['run_s'])} |"
+            )
+        lines.append("")
+    if bound:
+        lines += _bound_lines(bound, grid)
+    path = RESULTS / "throughput.md"
+    path.write_text("\n".join(lines) + "\n")
+    return str(path)
+
+
+def _bound_lines(bound, grid) -> list[str]:
+    lines = ["## The bound", ""]
+    costs = bound["transcendental_costs"]["costs"]
+    lines += [
+        f"Per element, on a cache-resident ({bound['transcendental_costs']['elements']},) "
+        f"batch, {bound['transcendental_costs']['evaluations']:.0e} evaluations, "
+        "CPU ns (net of the loop's multiply-add):",
+        "",
+        "| op | float64 | float32 |",
+        "|---|---:|---:|",
+    ]
+    for op in ("multiply_add", "sin", "cos", "atan2", "sqrt", "divide"):
+        lines.append(
+            f"| {op} | {costs[f'float64.{op}']['cpu_ns_net']:.2f} | "
+            f"{costs[f'float32.{op}']['cpu_ns_net']:.2f} |"
+        )
+    lines += [
+        "",
+        "Per robot and step (optimized HLO of the batch-1024 rollout, float64; "
+        "XLA cost analysis of one step of one robot):",
+        "",
+        "| simulator | kernels/step | sin | cos | atan2 | sqrt | divide | multiplies | "
+        "XLA flops | XLA transcendentals | libm floor [us] | bound [robot-steps/s, 2 cores]"
+        " | achieved GFLOP/s (B=1024) |",
+        "|---|" + "---:|" * 12,
+    ]
+    steps = bound["step_costs"]
+    rows = {(r["model"], r["dtype"], r["batch"]): r for r in (grid or {"rows": []})["rows"]}
+    for kind in ("task", "constrained", "paper", "fast_task"):
+        counts = bound["hlo_counts"].get(f"{kind}.float64")
+        if not counts:
+            continue
+        per = counts["per_robot_step"]
+        floor_ns = sum(
+            per.get(op, 0) * costs[f"float64.{name}"]["cpu_ns_net"]
+            for op, name in (
+                ("sine", "sin"),
+                ("cosine", "cos"),
+                ("atan2", "atan2"),
+                ("sqrt", "sqrt"),
+                ("divide", "divide"),
+            )
+        )
+        flops = steps[kind]["step_full"]["flops"]
+        row = rows.get((kind, "float64", TARGET_BATCH))
+        achieved = flops * row["robot_steps_per_s"] / 1e9 if row else None
+        lines.append(
+            f"| {kind} | {counts['kernels_per_step']} | {per.get('sine', 0):.0f} | "
+            f"{per.get('cosine', 0):.0f} | {per.get('atan2', 0):.0f} | {per.get('sqrt', 0):.0f} | "
+            f"{per.get('divide', 0):.0f} | {counts['multiplies_per_robot_step']:.0f} | "
+            f"{flops:.0f} |"
+            f" {steps[kind]['step_full']['transcendentals']:.0f} | {floor_ns / 1e3:.2f} | "
+            f"{2e9 / floor_ns if floor_ns else float('inf'):.3g} | {_fmt(achieved)} |"
+        )
+    lines += [
+        "",
+        "Parts of one step (XLA cost analysis, one robot, float64):",
+        "",
+        "| model | part | flops | transcendentals | bytes |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for kind, parts in steps.items():
+        for part, c in parts.items():
+            lines.append(
+                f"| {kind} | {part} | {c['flops']:.0f} | {c['transcendentals']:.0f} | "
+                f"{c['bytes accessed']:.0f} |"
+            )
+    lines += [
+        "",
+        "Step variants and prototypes at batch 1024, float64 (CPU us per robot-step; "
+        "wall us; the lower the better):",
+        "",
+        "| variant | cpu us | wall us | load |",
+        "|---|---:|---:|---:|",
+    ]
+    for name, r in bound["parts_and_prototypes"].items():
+        lines.append(
+            f"| {name} | {r['cpu_us_per_robot_step']:.3g} | "
+            f"{r['wall_us_per_robot_step']:.3g} | {r['load_average'][0]} |"
+        )
+    lines += [
+        "",
+        f"Replica and prototype against rollout (max final-pose difference): "
+        f"{bound['replica_check']}",
+        "",
+    ]
+    return lines
+
+
+if __name__ == "__main__":
+    print(write())
