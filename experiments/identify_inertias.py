@@ -47,7 +47,7 @@ import numpy as np  # noqa: E402
 from rrr3jax.config import load_config  # noqa: E402
 from rrr3jax.dynamics.constrained import ConstrainedModel  # noqa: E402
 from rrr3jax.identify import Noise, add_noise, identify, relative_errors  # noqa: E402
-from rrr3jax.identify.data import discrepancy_smoothing  # noqa: E402
+from rrr3jax.identify.data import smoothing_penalties  # noqa: E402
 from rrr3jax.identify.excitation import excitation_data, multisine_pose  # noqa: E402
 from rrr3jax.identify.report import write_report  # noqa: E402
 from rrr3jax.identify.study import noise_study  # noqa: E402
@@ -70,7 +70,7 @@ BASE_FREQUENCY, HARMONICS = 0.5, (1, 2, 3, 5)  # [Hz]
 DURATION, DT = 1.0, 1e-3  # [s]
 TORQUE_NOISE = Noise(tau=0.02)  # [N m]
 NOISE = Noise(theta=2e-5, tau=0.02)  # [rad, N m]: a 16-bit encoder and current sensing
-STUDY_COUNT, STUDY_OUTPUT_ERROR = 16, 2
+STUDY_COUNT, STUDY_OUTPUT_ERROR = 12, 2
 
 
 def canonical() -> Path:
@@ -222,7 +222,7 @@ def main(argv=None) -> int:
 
     encoders = clean._replace(theta_rate=None)  # angles and torques only
     noisy_data = add_noise(encoders, NOISE, np.random.default_rng(0))
-    smoothing = discrepancy_smoothing(noisy_data.t, noisy_data.theta, NOISE.theta)
+    smoothing = smoothing_penalties(noisy_data.t, noisy_data.theta)  # GCV, reused below
     clock = time.perf_counter()
     noisy = identify(prior, noisy_data, noise=NOISE, smoothing=smoothing)
     timings["identify (noisy, three estimators)"] = time.perf_counter() - clock
@@ -240,6 +240,7 @@ def main(argv=None) -> int:
     studies = noise_study(
         prior, encoders, truth, NOISE, STUDY_COUNT, seed=2,
         estimators=("least_squares", "equation_error"), reference=noiseless,
+        smoothing=smoothing,
     )  # fmt: skip
     timings[f"sensor-noise study, least squares + equation error ({STUDY_COUNT}, vmapped)"] = (
         time.perf_counter() - clock
@@ -305,8 +306,7 @@ def main(argv=None) -> int:
         "`noiseless/identification.md`.",
         "",
         f"## Noisy data (sigma: theta {NOISE.theta:g} rad, tau {NOISE.tau:g} N m; no rate "
-        "sensor: rates and accelerations from cubic smoothing splines, penalties by the "
-        "discrepancy principle)",
+        "sensor: rates and accelerations from cubic smoothing splines, penalties by GCV)",
         "",
         interval_table(noisy, truth),
         "",

@@ -186,7 +186,8 @@ def identify(
       continuity_weight: weight of the multiple-shooting continuity penalties.
       initial: starting robot of the gradient estimators (default: the config's).
       warm_start: start the output error from the equation-error estimate when
-        both run.
+        both run (each log-parametrized value clipped to within a factor 20 of
+        the prior; the linear ones to 20 scales).
       max_iterations: L-BFGS iterations at most, per estimator.
 
     Raises:
@@ -283,7 +284,10 @@ def identify(
                 )  # fmt: skip
             start, first = u0, "parameters"
             if warm_start and "equation_error" in estimates:
-                start, first = param.raw(estimates["equation_error"].params), "states"
+                # Within a factor 20 of the prior: on noisy data the equation error can
+                # drive a mass to its bound at zero, where the simulation degenerates.
+                warm = param.raw(estimates["equation_error"].params)
+                start, first = jnp.clip(warm, -np.log(20.0), np.log(20.0)), "states"
             z0 = jnp.concatenate([start, jnp.zeros(shots.theta.shape[0] * 6, dtype)])
             solution, residual, jac, theta = output_error.solve(
                 model, param, shots, ow, z0, replay, options=options, first=first

@@ -269,28 +269,33 @@ def _scipy_splines():
     return make_interp_spline, make_smoothing_spline
 
 
-def discrepancy_smoothing(t: np.ndarray, values: np.ndarray, sigma: float) -> np.ndarray:
-    """Smoothing-spline penalties (3,), one per column of `values` (N, 3), at which the
-    RMS residual equals the noise level `sigma` (Morozov's discrepancy principle).
+def smoothing_penalties(t: np.ndarray, values: np.ndarray, sigma: float | None = None):
+    """Smoothing-spline penalties (3,), one per column of `values` (N, 3), to reuse on
+    every dataset of the same kind (one GCV fit costs ~0.5 s for N = 1000, a fit
+    with a given penalty ~10 ms).
 
-    Cheaper than cross-validation (a bisection on log10 of the penalty, about 40
-    fits of 1 ms for N = 1000 against 0.5 s for GCV) and exact where the noise level
-    is known; use the result for every dataset of the same kind.
+    With `sigma` None: the penalty generalized cross-validation chooses (found
+    again by bisection on log10 of the penalty to the GCV fit's RMS residual,
+    since SciPy does not return it). With a noise level `sigma`: the penalty at
+    which the RMS residual equals it (Morozov's discrepancy principle; it
+    smooths less than GCV, and the accelerations come out noisier).
     """
     _, make_smoothing_spline = _scipy_splines()
     t = np.asarray(t, float)
     values = np.asarray(values, float)
     out = np.empty(values.shape[1])
     for j in range(values.shape[1]):
+        column = values[:, j]
+
+        def rms(spline, column=column):
+            return np.sqrt(np.mean((spline(t) - column) ** 2))
+
+        target = rms(make_smoothing_spline(t, column)) if sigma is None else sigma
         low, high = -30.0, 5.0
-
-        def rms(log_lam, j=j):
-            spline = make_smoothing_spline(t, values[:, j], lam=10.0**log_lam)
-            return np.sqrt(np.mean((spline(t) - values[:, j]) ** 2))
-
         for _ in range(40):
             mid = 0.5 * (low + high)
-            low, high = (mid, high) if rms(mid) < sigma else (low, mid)
+            below = rms(make_smoothing_spline(t, column, lam=10.0**mid)) < target
+            low, high = (mid, high) if below else (low, mid)
         out[j] = 10.0 ** (0.5 * (low + high))
     return out
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from rrr3jax.identify import equation_error
 from rrr3jax.identify.api import DEFAULT_SIGMA, Identification, base_parameters, identify
-from rrr3jax.identify.data import Measurements, Noise, add_noise, discrepancy_smoothing
+from rrr3jax.identify.data import Measurements, Noise, add_noise, smoothing_penalties
 from rrr3jax.identify.least_squares import solve_base
 from rrr3jax.identify.optimize import fisher, jacobi_scale, propagate, standard_errors
 from rrr3jax.identify.regressor import linear_parameters, stacked_regressor
@@ -110,7 +110,7 @@ def noise_study(
         identifiability and parametrization are reused.
       derivative, smoothing: differentiation of the noisy angles; by default (None)
         a smoothing spline whose penalty per joint follows from the known noise
-        level (`discrepancy_smoothing`, once for all copies) where the rates are
+        level (`smoothing_penalties`, once for all copies) where the rates are
         not measured, by GCV otherwise.
       output_error_records: run the output error on the first this many copies only.
       identify_options: passed to `identify` for the reference and the output error.
@@ -129,8 +129,8 @@ def noise_study(
     if not (noise.theta or noise.theta_rate):
         smoothing = 0.0  # the angles are exact: interpolate
     elif smoothing is None and clean.theta_rate is None and derivative == "spline":
-        # one penalty per joint for every copy, from the known noise level
-        smoothing = discrepancy_smoothing(copies[0].t, copies[0].theta, noise.theta)
+        # one GCV penalty per joint, from the first copy, for every copy
+        smoothing = smoothing_penalties(copies[0].t, copies[0].theta)
     guess = problem.initial_pose
     batch = _stack(
         [prepare(model, prior, c, guess, method=derivative, smoothing=smoothing) for c in copies]
