@@ -144,6 +144,7 @@ def rollout(
         t = index * dt
         held = torque_at(state, t, index) if sampled else None
 
+        @jax.jit  # traced, batched and lowered once for all the integrator's stages
         def field(time, augmented: Phase) -> Phase:
             (position, _), (velocity, _) = augmented
             current = Phase(position, velocity)
@@ -199,8 +200,10 @@ def rollout(
     state0 = model.initial_state(params, initial_pose, initial_pose_rate)
     dtype = state0.position.dtype
     dt = jnp.asarray(dt, dtype)
-    work0 = jnp.zeros((), dtype)
     status0 = model.status(params, state0)
+    # Zero work derived from a batched value: under vmap the carry then starts batched
+    # and `lax.scan` batches its body once (from an unbatched zero it batches it twice).
+    work0 = 0 * status0.astype(dtype)
     carry0 = ((state0, work0), status0)
     starts = jnp.arange(num_steps // save_every) * save_every
     ((final, _), _), saved = jax.lax.scan(block, carry0, starts)
