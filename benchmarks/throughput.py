@@ -13,7 +13,8 @@ turns whatever is there into `throughput.md` and `throughput.png`):
 - `compile`: trace+lower and XLA compile of each model at batch 1024 (float64),
   `COMPILE_REPEATS` times from cleared caches (`jax.clear_caches()`): the compile
   target is judged on their median (one compile varies by a second from minute to
-  minute on this machine).
+  minute on this machine), each beside a cold compile of a fixed reference program
+  that is not rrr3jax, whose ratio compares runs on faster and slower days.
 - `devices`: the same in a subprocess with two host devices
   (`--xla_force_host_platform_device_count=2`), `simulate_batch(mesh=batch_mesh())`
   splitting the batch over both, against one device of that process.
@@ -171,15 +172,54 @@ COMPILE_REPEATS = 5
 COMPILE_BATCH = 1024
 
 
+def _double_pendulum_rollout(state):
+    """The machine's reference program (never change it): 1000 RK4 steps of dt 1e-3 of a
+    unit double pendulum from `state` (4,) = (angles, rates), the scan unrolled 4 times to
+    give XLA a program of some size; independent of rrr3jax."""
+
+    def rates(y):
+        a, b, va, vb = y
+        d = a - b
+        den = 3.0 - jnp.cos(2.0 * d)
+        acc_a = (-3.0 * 9.81 * jnp.sin(a) - 9.81 * jnp.sin(a - 2.0 * b)) / den - 2.0 * jnp.sin(
+            d
+        ) * (vb**2 + va**2 * jnp.cos(d)) / den
+        acc_b = (
+            2.0 * jnp.sin(d) * (2.0 * va**2 + 2.0 * 9.81 * jnp.cos(a) + vb**2 * jnp.cos(d)) / den
+        )
+        return jnp.stack([va, vb, acc_a, acc_b])
+
+    def step(y, _):
+        k1 = rates(y)
+        k2 = rates(y + 5e-4 * k1)
+        k3 = rates(y + 5e-4 * k2)
+        k4 = rates(y + 1e-3 * k3)
+        return y + 1e-3 / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), None
+
+    return jax.lax.scan(step, state, None, length=1000, unroll=4)[0]
+
+
+def _compile_reference() -> float:
+    """Cold trace+lower+compile time [s] of the reference program at `COMPILE_BATCH`, float64."""
+    states = jnp.zeros((COMPILE_BATCH, 4), jnp.float64)
+    start = time.perf_counter()
+    jax.jit(jax.vmap(_double_pendulum_rollout)).lower(states).compile()
+    return time.perf_counter() - start
+
+
 def section_compile(quick: bool) -> dict:
-    """Cold compiles of each model at `COMPILE_BATCH`, float64, in this warm process."""
+    """Cold compiles of each model at `COMPILE_BATCH`, float64, in this warm process, each
+    beside a cold compile of a fixed reference program (`_double_pendulum_rollout`), so
+    that runs on machines of other speeds compare through the ratio."""
     rows = []
     for kind in ours.KINDS:
         args = ours.batched_arguments(kind, "float64", COMPILE_BATCH)
-        runs = []
+        runs, references = [], []
         for _ in range(1 if quick else COMPILE_REPEATS):
             jax.clear_caches()
             runs.append(ours.compile_rollout(kind, args, NUM_STEPS)[1])
+            jax.clear_caches()
+            references.append(_compile_reference())
         totals = [r["lower_s"] + r["compile_s"] for r in runs]
         rows.append(
             dict(
@@ -191,9 +231,15 @@ def section_compile(quick: bool) -> dict:
                 total_median_s=float(np.median(totals)),
                 total_min_s=min(totals),
                 total_max_s=max(totals),
+                reference_s=references,
+                over_reference_median=float(np.median(np.divide(totals, references))),
             )
         )
-        print(f"compile {kind}: {sorted(round(t, 2) for t in totals)} s", flush=True)
+        print(
+            f"compile {kind}: {sorted(round(t, 2) for t in totals)} s "
+            f"(reference program {sorted(round(t, 2) for t in references)} s)",
+            flush=True,
+        )
     return dict(rows=rows)
 
 

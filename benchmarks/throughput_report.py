@@ -95,6 +95,16 @@ def _verdict(ok: bool | None) -> str:
     return "n/a" if ok is None else ("PASS" if ok else "FAIL")
 
 
+def _reference_note(row: dict) -> str:
+    """The machine's reference compile beside a model's (absent from older result files)."""
+    if "reference_s" not in row:
+        return ""
+    return (
+        f"; reference program {_median(row['reference_s']):.2f} s, model / reference "
+        f"{row['over_reference_median']:.1f}"
+    )
+
+
 def targets(grid, mujoco, gradients, devices, memory, compiles=None) -> list[str]:
     lines = []
     rows = _rows(grid)
@@ -136,7 +146,7 @@ def targets(grid, mujoco, gradients, devices, memory, compiles=None) -> list[str
                 f"float64, B={r['batch']}): median {r['total_median_s']:.1f} s of "
                 f"{len(r['compile_s'])} cold compiles ({r['total_min_s']:.1f}-"
                 f"{r['total_max_s']:.1f} s; trace+lower {_median(r['lower_s']):.1f} s, "
-                f"XLA {_median(r['compile_s']):.1f} s)"
+                f"XLA {_median(r['compile_s']):.1f} s{_reference_note(r)})"
             )
     else:
         compile_rows = [r for r in rows if r["batch"] == TARGET_BATCH and r["dtype"] == "float64"]
