@@ -45,6 +45,7 @@ from rrr3jax.controllers import CircleTrajectory  # noqa: E402
 from rrr3jax.kinematics import inverse_kinematics  # noqa: E402
 from rrr3jax.losses import Loss, reference_angles  # noqa: E402
 from rrr3jax.metrics import response_metrics  # noqa: E402
+from rrr3jax.plotting import save_loss_histories  # noqa: E402
 from rrr3jax.problem import build_problem  # noqa: E402
 from rrr3jax.scenarios import make_scenarios  # noqa: E402
 from rrr3jax.tune import evaluate, tune  # noqa: E402
@@ -183,22 +184,13 @@ def main(argv=None) -> int:
         fig.savefig(args.out / f"{name}.png", dpi=110)
         plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6.5, 4))
-    for name, result in results.items():
-        ax.semilogy(
-            [h["iteration"] for h in result.history],
-            [h["loss"] for h in result.history],
-            "o-",
-            ms=3,
-            label=name,
-        )
-    ax.set_xlabel("Adam iteration")
-    ax.set_ylabel("loss (mean over the masses)")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(args.out / "loss_history.png", dpi=110)
-    plt.close(fig)
+    save_loss_histories(
+        args.out / "loss_history.png",
+        {name: result.history for name, result in results.items()},
+        x="iteration",
+        xlabel="Adam iteration",
+        ylabel="loss (mean over the masses)",
+    )
 
     lines = [
         "# Tuning the full model of canonical-1",

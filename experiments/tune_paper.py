@@ -48,6 +48,7 @@ from rrr3jax.config import config_from_dict, config_to_dict, load_config  # noqa
 from rrr3jax.controllers import Gains  # noqa: E402
 from rrr3jax.losses import Loss  # noqa: E402
 from rrr3jax.metrics import response_metrics  # noqa: E402
+from rrr3jax.plotting import save_loss_histories  # noqa: E402
 from rrr3jax.problem import build_problem  # noqa: E402
 from rrr3jax.tune import evaluate, tune  # noqa: E402
 
@@ -159,22 +160,12 @@ def main(argv=None) -> int:
     fig.savefig(args.out / "responses.png", dpi=110)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6.5, 4))
-    for name, result in (("PD + gravity comp.", tuned_gc), ("PD large Kp", tuned_pd)):
-        ax.semilogy(
-            [r["evaluations"] for r in result.history],
-            [r["loss"] for r in result.history],
-            "o-",
-            ms=3,
-            label=name,
-        )
-    ax.set_xlabel("loss-and-gradient evaluations")
-    ax.set_ylabel("loss")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(args.out / "loss_history.png", dpi=110)
-    plt.close(fig)
+    save_loss_histories(
+        args.out / "loss_history.png",
+        {"PD + gravity comp.": tuned_gc.history, "PD large Kp": tuned_pd.history},
+        x="evaluations",
+        xlabel="loss-and-gradient evaluations",
+    )
 
     rows = []
     for name, r in results.items():

@@ -96,3 +96,18 @@ def save_response_figures(out_dir, t, theta, error, tau, tau_x, prefix: str = ""
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def save_loss_histories(path, histories: dict, x: str, xlabel: str, ylabel: str = "loss") -> None:
+    """Loss (log scale) against `x` ("iteration" or "evaluations") of several optimizer
+    runs, `histories` mapping a label to a `TuneResult.history` (a list of dicts)."""
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for label, history in histories.items():
+        ax.semilogy([r[x] for r in history], [r["loss"] for r in history], "o-", ms=3, label=label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
