@@ -1,6 +1,6 @@
 """RK4 with its four stages in a loop against rrr3jax's unrolled RK4: compile and run.
 
-    python benchmarks/stage_loop.py    # writes results/stage_loop.json (about 4 min)
+    python benchmarks/stage_loop.py    # writes results/stage_loop.json (about 3 min)
 
 Unrolled, the four stages put four copies of the rate function in the program
 XLA compiles. In a `lax.fori_loop` the program holds one. This script registers
