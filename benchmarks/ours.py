@@ -95,12 +95,19 @@ def batched_arguments(kind: str, dtype_name: str, batch: int, set_point=None):
     )
 
 
-def compile_rollout(kind: str, args, num_steps: int, chunk_size="default", mesh=None):
+def compile_rollout(
+    kind: str, args, num_steps: int, chunk_size="default", mesh=None, integrator="rk4"
+):
     """`(compiled, {"lower_s", "compile_s"})`: trace+lower and XLA compile timed apart."""
     start = time.perf_counter()
     chunk = DEFAULT_CHUNK if chunk_size == "default" else chunk_size
     lowered = simulate_batch.lower(
-        *args, num_steps=num_steps, save_every=num_steps, chunk_size=chunk, mesh=mesh
+        *args,
+        num_steps=num_steps,
+        save_every=num_steps,
+        chunk_size=chunk,
+        mesh=mesh,
+        integrator=integrator,
     )
     lowered_at = time.perf_counter()
     compiled = lowered.compile()

@@ -32,7 +32,6 @@ import ours  # noqa: E402
 from common import NUM_STEPS, load_average, machine, write_json  # noqa: E402
 
 from rrr3jax.integrators.base import register  # noqa: E402
-from rrr3jax.simulate import DEFAULT_CHUNK, simulate_batch  # noqa: E402
 
 BATCH = 1024
 COMPILES = 3
@@ -60,19 +59,6 @@ def rk4_stage_loop(vector_field, state, t, dt):
     return jax.tree_util.tree_map(lambda y, s: (y + dt * s).astype(y.dtype), state, total)
 
 
-def compile_one(args, integrator: str):
-    jax.clear_caches()
-    start = time.perf_counter()
-    compiled = simulate_batch.lower(
-        *args,
-        num_steps=NUM_STEPS,
-        save_every=NUM_STEPS,
-        chunk_size=DEFAULT_CHUNK,
-        integrator=integrator,
-    ).compile()
-    return compiled, time.perf_counter() - start
-
-
 def compare(kind: str) -> dict:
     args = ours.batched_arguments(kind, "float64", BATCH)
     names = ("rk4", "rk4-stage-loop")
@@ -80,8 +66,9 @@ def compare(kind: str) -> dict:
     compiled = {}
     for _ in range(COMPILES):
         for name in names:
-            compiled[name], seconds = compile_one(args, name)
-            compile_s[name].append(seconds)
+            jax.clear_caches()
+            compiled[name], seconds = ours.compile_rollout(kind, args, NUM_STEPS, integrator=name)
+            compile_s[name].append(seconds["lower_s"] + seconds["compile_s"])
     finals = {name: jax.block_until_ready(compiled[name](*args)) for name in names}
     run_s = {name: [] for name in names}
     for _ in range(RUNS):

@@ -11,6 +11,8 @@ import jax.numpy as jnp
 from rrr3jax.params import RobotParams, make_params
 
 REPO = Path(__file__).resolve().parents[1]
+PNG = b"\x89PNG\r\n\x1a\n"
+"""The first bytes of every PNG file."""
 
 
 def canonical_path() -> Path:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import reference_model
-from helpers import canonical_path
+from helpers import PNG, canonical_path
 
 from rrr3jax import cli
 from rrr3jax.config import load_config
@@ -32,7 +32,6 @@ MODEL = (
 )
 DURATION = "duration = 1.0                    # [s]"
 PD_RUN = {CONTROLLER: 'kind = "pd"\nkp = 2.0\nkd = 0.2', DURATION: "duration = 0.05"}
-PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def edited(replacements: dict[str, str], text: str = CANONICAL) -> str:

@@ -1,11 +1,11 @@
 """The shared figure helpers write the files the experiments and the CLI quote."""
 
+from helpers import PNG
+
 from rrr3jax.plotting import save_loss_histories
 
-PNG = b"\x89PNG\r\n\x1a\n"
 
-
-def test_save_loss_histories_writes_a_png_of_every_run(tmp_path):
+def test_save_loss_histories_writes_a_png(tmp_path):
     histories = {
         "adam": [dict(iteration=i, evaluations=i, loss=1.0 / (1 + i)) for i in range(5)],
         "lbfgs": [dict(iteration=i, evaluations=3 * i, loss=0.5**i) for i in range(3)],
