@@ -118,9 +118,11 @@ def rollout(
 
     `num_steps`, `save_every`, `integrator`, `control` and `checkpoint` are static;
     every other argument is a pytree of array leaves. `checkpoint=True` makes
-    reverse-mode differentiation keep one state per saved sample and recompute
-    the `save_every` steps between them (`jax.checkpoint` on each block and step):
-    memory grows with the saved samples, not the steps, for about one more
+    reverse-mode differentiation store a step's state, not its intermediates, and
+    recompute the step from it (`jax.checkpoint` on each step). With several saved
+    samples it also keeps only one state per saved sample and recomputes the
+    `save_every` steps between them (`jax.checkpoint` on each block): memory then
+    grows with the saved samples plus `save_every`, not the steps, for one more
     forward pass. Raises `ValueError` for bad structure.
     """
     if control not in CONTROL_MODES:
@@ -171,7 +173,9 @@ def rollout(
         carry, _ = jax.lax.scan(body, carry, first_index + jnp.arange(save_every))
         return carry, carry
 
-    if checkpoint:
+    if checkpoint and num_steps > save_every:
+        # With one block, recomputing it would store the states the forward pass can
+        # store itself: the block checkpoint saves memory only when there are several.
         block = jax.checkpoint(block)
 
     def record(state: Phase, work: Array, status: Array, index: Array) -> dict:

@@ -193,6 +193,43 @@ def test_save_every_takes_every_kth_sample():
     np.testing.assert_allclose(decimated["t"], DT * np.arange(0, SHORT + 1, 5), rtol=1e-15)
 
 
+def _gain_gradient_program(save_every: int, checkpoint: bool):
+    """Compiled `d/dkp sum(theta^2)` over the saved samples of the short paper-model run."""
+    args = paper_arguments()
+
+    def loss(kp):
+        gains = Gains(kp, args[3].kd)
+        trajectory = rollout(
+            *args[:3],
+            gains,
+            *args[4:],
+            num_steps=SHORT,
+            save_every=save_every,
+            checkpoint=checkpoint,
+        )
+        return jnp.sum(trajectory.theta**2)
+
+    return jax.jit(jax.grad(loss)).lower(args[3].kp).compile(), args[3].kp
+
+
+@pytest.mark.parametrize("save_every, loops", [(SHORT, 2), (5, 5)])
+def test_checkpointing_keeps_the_gradient_and_recomputes_only_with_several_blocks(
+    save_every, loops
+):
+    """`checkpoint=True` gives the gradient of `checkpoint=False` (to 1e-12 of its
+    largest entry). With one saved block its program has two loops: the steps forward,
+    storing each step's state, and backward, recomputing each step from it. With several
+    blocks it has five: the blocks and their steps forward, then the blocks backward,
+    each recomputing its steps from its first state and going back over them."""
+    plain, kp = _gain_gradient_program(save_every, False)
+    checkpointed, _ = _gain_gradient_program(save_every, True)
+    expected = np.asarray(plain(kp))
+    scale = np.max(np.abs(expected))
+    assert scale > 1e-9
+    np.testing.assert_allclose(np.asarray(checkpointed(kp)), expected, rtol=0, atol=1e-12 * scale)
+    assert checkpointed.as_text().count(" while(") == loops
+
+
 @pytest.mark.parametrize(
     "options, message",
     [
