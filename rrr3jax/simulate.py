@@ -97,6 +97,23 @@ def _noisy(observation: Observation, actuation: Actuation, step: Array) -> Obser
     return Observation(*(value + n for value, n in zip(observation, noise, strict=True)))
 
 
+STEPS_PER_LOOP = 8
+"""Most steps of a block that one innermost loop runs. XLA's CPU runtime runs the kernels of
+a loop body one after another only if none of them touches a buffer over 512 bytes;
+otherwise it dispatches them to its thread pool, and for one robot that costs more than
+the kernels. The steps' states that a reverse-mode gradient stores are such buffers
+(`num_steps` x 3 floats), so a block scans groups of up to 8 steps (a divisor of
+`save_every`) and the inner loops touch 8 x 3 floats. The 13-leaf gradient of the task
+model at batch 1 then ran in 0.66x the wall time and 0.34x the CPU time
+(`benchmarks/loop_groups.py`). For the constrained model it changed nothing: its
+gradient used both cores (CPU 1.9x wall) either way."""
+
+
+def _steps_per_loop(save_every: int) -> int:
+    """The largest divisor of `save_every` not over `STEPS_PER_LOOP`."""
+    return max(d for d in range(1, STEPS_PER_LOOP + 1) if save_every % d == 0)
+
+
 def rollout(
     model: Model,
     controller: Controller,
@@ -170,7 +187,13 @@ def rollout(
 
     def block(carry, first_index):
         body = jax.checkpoint(advance) if checkpoint else advance
-        carry, _ = jax.lax.scan(body, carry, first_index + jnp.arange(save_every))
+        steps = first_index + jnp.arange(save_every)
+        group = _steps_per_loop(save_every)
+        if group < save_every:
+            inner = lambda c, group_steps: (jax.lax.scan(body, c, group_steps)[0], None)  # noqa: E731
+            carry, _ = jax.lax.scan(inner, carry, steps.reshape(-1, group))
+        else:
+            carry, _ = jax.lax.scan(body, carry, steps)
         return carry, carry
 
     if checkpoint and num_steps > save_every:

@@ -212,14 +212,15 @@ def _gain_gradient_program(save_every: int, checkpoint: bool):
     return jax.jit(jax.grad(loss)).lower(args[3].kp).compile(), args[3].kp
 
 
-@pytest.mark.parametrize("save_every, loops", [(SHORT, 2), (5, 5)])
+@pytest.mark.parametrize("save_every, loops", [(SHORT, 4), (5, 5)])
 def test_checkpointing_keeps_the_gradient_and_recomputes_only_with_several_blocks(
     save_every, loops
 ):
     """`checkpoint=True` gives the gradient of `checkpoint=False` (to 1e-12 of its
-    largest entry). With one saved block its program has two loops: the steps forward,
-    storing each step's state, and backward, recomputing each step from it. With several
-    blocks it has five: the blocks and their steps forward, then the blocks backward,
+    largest entry). With one saved block of 20 steps its program has four loops: the
+    steps forward, storing each step's state, and backward, recomputing each step from
+    it, each a loop over groups of 5 steps around a loop over a group. With blocks of 5
+    steps it has five: the blocks and their steps forward, then the blocks backward,
     each recomputing its steps from its first state and going back over them."""
     plain, kp = _gain_gradient_program(save_every, False)
     checkpointed, _ = _gain_gradient_program(save_every, True)

@@ -1,0 +1,164 @@
+"""Steps in groups of up to 8 per innermost loop against one loop over a block's steps.
+
+    python benchmarks/loop_groups.py    # writes results/loop_groups.json (about 5 min)
+
+XLA's CPU runtime runs a loop body's kernels one after another only if none touches
+a buffer over 512 bytes; otherwise it dispatches them to its thread pool. A rollout's
+reverse-mode gradient stores the steps' states (`num_steps` x 3 floats a leaf), so
+without grouping the backward loop reads from buffers over that size.
+`rrr3jax.simulate.STEPS_PER_LOOP` is set to 8 (as shipped) or 1 (no grouping)
+before each program is traced, in this one process. Per case, the forward pass and
+the gradient of `ours.make_loss` (13 leaves, 1 s, batch 1) under both settings, the
+calls alternated: median and fastest wall time, median CPU time (both cores count),
+kernels per step of every loop, and the largest difference of the gradients. Last,
+the task model's forward rollout at B = 1024 (`ours.compile_rollout`) under both,
+to show that grouping costs nothing there.
+"""
+
+from __future__ import annotations
+
+import importlib
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+jax.config.update("jax_enable_x64", True)
+
+import gradient_hlo  # noqa: E402
+import ours  # noqa: E402
+from common import NUM_STEPS, cpu_seconds, load_average, machine, throughput, write_json  # noqa: E402
+
+simulate = importlib.import_module("rrr3jax.simulate")  # the module: the package's `simulate` is
+# the jitted function of that name
+
+SETTINGS = {"groups of 8": 8, "one loop": 1}
+CASES = (("task", True), ("task", False), ("constrained", True))  # (model, checkpoint)
+ROUNDS = 30
+BATCH = 1024
+RUNS = 5
+
+
+def _traced_with(steps_per_loop: int, compile_program):
+    """`compile_program()` traced from cleared caches with `STEPS_PER_LOOP` set."""
+    jax.clear_caches()
+    simulate.STEPS_PER_LOOP = steps_per_loop
+    try:
+        return compile_program()
+    finally:
+        simulate.STEPS_PER_LOOP = SETTINGS["groups of 8"]
+
+
+def _compiled(fn, args, steps_per_loop):
+    start = time.perf_counter()
+    compiled = _traced_with(steps_per_loop, lambda: jax.jit(fn).lower(*args).compile())
+    return compiled, time.perf_counter() - start
+
+
+def _alternated(calls: dict, rounds: int) -> dict:
+    """Median and fastest wall time and median CPU time of each call, alternated."""
+    walls, cpus = {key: [] for key in calls}, {key: [] for key in calls}
+    for call in calls.values():
+        call()
+    for _ in range(rounds):
+        for key, call in calls.items():
+            cpu0, wall0 = cpu_seconds(), time.perf_counter()
+            call()
+            walls[key].append(time.perf_counter() - wall0)
+            cpus[key].append(cpu_seconds() - cpu0)
+    return {
+        key: dict(
+            median_s=statistics.median(walls[key]),
+            fastest_s=min(walls[key]),
+            cpu_median_s=statistics.median(cpus[key]),
+        )
+        for key in calls
+    }
+
+
+def gradient_case(kind: str, checkpoint: bool) -> dict:
+    p = jnp.asarray(ours.parameter_vector())
+    loss = ours.make_loss(kind, NUM_STEPS, checkpoint=checkpoint)
+    programs, rows = {}, {}
+    for setting, steps in SETTINGS.items():
+        for name, fn in (("forward", loss), ("gradient", jax.grad(loss))):
+            compiled, compile_s = _compiled(fn, (p,), steps)
+            programs[(setting, name)] = compiled
+            loops = gradient_hlo.loop_profile(compiled.as_text(), 1)
+            rows[f"{setting} {name}"] = dict(
+                compile_s=compile_s, kernels_per_step=[loop["kernels_per_step"] for loop in loops]
+            )
+    calls = {
+        f"{setting} {name}": (lambda c=c: jax.block_until_ready(c(p)))
+        for (setting, name), c in programs.items()
+    }
+    for key, timing in _alternated(calls, ROUNDS).items():
+        rows[key].update(timing)
+    gradients = [np.asarray(programs[(s, "gradient")](p)) for s in SETTINGS]
+    summary = {}
+    for setting in SETTINGS:
+        forward, gradient = rows[f"{setting} forward"], rows[f"{setting} gradient"]
+        summary[setting] = dict(
+            gradient_over_forward=gradient["median_s"] / forward["median_s"],
+            gradient_over_forward_fastest=gradient["fastest_s"] / forward["fastest_s"],
+        )
+    grouped, single = rows["groups of 8 gradient"], rows["one loop gradient"]
+    return dict(
+        kind=kind,
+        checkpoint=checkpoint,
+        batch=1,
+        programs=rows,
+        summary=summary,
+        gradient_wall_grouped_over_one_loop=grouped["median_s"] / single["median_s"],
+        gradient_cpu_grouped_over_one_loop=grouped["cpu_median_s"] / single["cpu_median_s"],
+        max_gradient_difference=float(np.max(np.abs(gradients[0] - gradients[1]))),
+        load_average=load_average(),
+    )
+
+
+def forward_batch_case() -> dict:
+    args = ours.batched_arguments("task", "float64", BATCH)
+    programs = {}
+    for setting, steps in SETTINGS.items():
+        start = time.perf_counter()
+        compiled, _ = _traced_with(steps, lambda: ours.compile_rollout("task", args, NUM_STEPS))
+        programs[setting] = (compiled, time.perf_counter() - start)
+    calls = {s: (lambda c=c: jax.block_until_ready(c(*args))) for s, (c, _) in programs.items()}
+    timings = _alternated(calls, RUNS)
+    finals = [ours.final_pose("task", c(*args)) for c, _ in programs.values()]
+    return dict(
+        kind="task",
+        batch=BATCH,
+        rows={
+            s: dict(compile_s=programs[s][1], **t, **throughput(BATCH, t["median_s"]))
+            for s, t in timings.items()
+        },
+        max_final_pose_difference=float(np.max(np.abs(finals[0] - finals[1]))),
+        load_average=load_average(),
+    )
+
+
+def main() -> None:
+    start = time.perf_counter()
+    results = dict(command="python benchmarks/loop_groups.py", machine=machine(), gradients=[])
+    for kind, checkpoint in CASES:
+        row = gradient_case(kind, checkpoint)
+        wall, cpu = (row[f"gradient_{t}_grouped_over_one_loop"] for t in ("wall", "cpu"))
+        print(
+            f"{kind} checkpoint={checkpoint}: gradient wall {wall:.2f}x, CPU {cpu:.2f}x"
+            " (groups of 8 / one loop);"
+            f" gradient/forward {row['summary']['groups of 8']['gradient_over_forward']:.2f}"
+            f" against {row['summary']['one loop']['gradient_over_forward']:.2f}",
+            flush=True,
+        )
+        results["gradients"].append(row)
+    results["forward_batch"] = forward_batch_case()
+    print({s: f"{r['robot_steps_per_s']:.3g}" for s, r in results["forward_batch"]["rows"].items()})
+    results["wall_s"] = time.perf_counter() - start
+    print(write_json("loop_groups", results))
+
+
+if __name__ == "__main__":
+    main()
