@@ -110,6 +110,30 @@ def measure(run: Callable[[], object], repeats: int, warmup: int = 1) -> dict:
     )
 
 
+def alternated(calls: dict[str, Callable[[], object]], rounds: int) -> dict:
+    """Each of `calls` (blocking) once to warm, then `rounds` rounds calling each in turn:
+    per call, the median and fastest wall time and the median CPU time [s]. Alternating
+    spreads this machine's drift over all of them alike."""
+    walls, cpus = {key: [] for key in calls}, {key: [] for key in calls}
+    for call in calls.values():
+        call()
+    for _ in range(rounds):
+        for key, call in calls.items():
+            cpu0, wall0 = cpu_seconds(), time.perf_counter()
+            call()
+            walls[key].append(time.perf_counter() - wall0)
+            cpus[key].append(cpu_seconds() - cpu0)
+    return {
+        key: dict(
+            median_s=statistics.median(walls[key]),
+            fastest_s=min(walls[key]),
+            cpu_median_s=statistics.median(cpus[key]),
+            times_s=[round(w, 6) for w in walls[key]],
+        )
+        for key in calls
+    }
+
+
 def throughput(batch: int, wall: float, num_steps: int = NUM_STEPS, dt: float = DT) -> dict:
     """Robot-steps per second and robot-seconds simulated per wall second."""
     return dict(

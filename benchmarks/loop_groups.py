@@ -18,7 +18,6 @@ to show that grouping costs nothing there.
 from __future__ import annotations
 
 import importlib
-import statistics
 import time
 
 import jax
@@ -29,7 +28,7 @@ jax.config.update("jax_enable_x64", True)
 
 import gradient_hlo  # noqa: E402
 import ours  # noqa: E402
-from common import NUM_STEPS, cpu_seconds, load_average, machine, throughput, write_json  # noqa: E402
+from common import NUM_STEPS, alternated, load_average, machine, throughput, write_json  # noqa: E402
 
 simulate = importlib.import_module("rrr3jax.simulate")  # the module: the package's `simulate` is
 # the jitted function of that name
@@ -57,27 +56,6 @@ def _compiled(fn, args, steps_per_loop):
     return compiled, time.perf_counter() - start
 
 
-def _alternated(calls: dict, rounds: int) -> dict:
-    """Median and fastest wall time and median CPU time of each call, alternated."""
-    walls, cpus = {key: [] for key in calls}, {key: [] for key in calls}
-    for call in calls.values():
-        call()
-    for _ in range(rounds):
-        for key, call in calls.items():
-            cpu0, wall0 = cpu_seconds(), time.perf_counter()
-            call()
-            walls[key].append(time.perf_counter() - wall0)
-            cpus[key].append(cpu_seconds() - cpu0)
-    return {
-        key: dict(
-            median_s=statistics.median(walls[key]),
-            fastest_s=min(walls[key]),
-            cpu_median_s=statistics.median(cpus[key]),
-        )
-        for key in calls
-    }
-
-
 def gradient_case(kind: str, checkpoint: bool) -> dict:
     p = jnp.asarray(ours.parameter_vector())
     loss = ours.make_loss(kind, NUM_STEPS, checkpoint=checkpoint)
@@ -94,7 +72,7 @@ def gradient_case(kind: str, checkpoint: bool) -> dict:
         f"{setting} {name}": (lambda c=c: jax.block_until_ready(c(p)))
         for (setting, name), c in programs.items()
     }
-    for key, timing in _alternated(calls, ROUNDS).items():
+    for key, timing in alternated(calls, ROUNDS).items():
         rows[key].update(timing)
     gradients = [np.asarray(programs[(s, "gradient")](p)) for s in SETTINGS]
     summary = {}
@@ -126,7 +104,7 @@ def forward_batch_case() -> dict:
         compiled, _ = _traced_with(steps, lambda: ours.compile_rollout("task", args, NUM_STEPS))
         programs[setting] = (compiled, time.perf_counter() - start)
     calls = {s: (lambda c=c: jax.block_until_ready(c(*args))) for s, (c, _) in programs.items()}
-    timings = _alternated(calls, RUNS)
+    timings = alternated(calls, RUNS)
     finals = [ours.final_pose("task", c(*args)) for c, _ in programs.values()]
     return dict(
         kind="task",

@@ -452,19 +452,24 @@ def _gradient_row(kind, mode, checkpoint, batch, quick):
         leaves=list(ours.GRADIENT_LEAVES),
         parameters=int(p.size),
     )
+    calls, first = {}, 0.0
     for name, fn in functions:
         start = time.perf_counter()
         compiled = fn.lower(points).compile()
         row[f"{name}_compile_s"] = time.perf_counter() - start
+        start = time.perf_counter()
         value = np.asarray(jax.block_until_ready(compiled(points)))
+        first += time.perf_counter() - start
         row[f"{name}_value"] = (value if batch == 1 else value[0]).tolist()
-        timing = timed(
-            lambda c=compiled: jax.block_until_ready(c(points)),
-            5.0 if quick else 20.0,
-            1 if quick else 7,
-        )
+        calls[name] = lambda c=compiled: jax.block_until_ready(c(points))
+    # forward and gradient alternated: this machine's drift between two timed blocks
+    # once made a forward median 2x its usual and the ratio look met
+    rounds = 1 if quick else int(min(15, max(3, 20.0 // first)))
+    for name, timing in common.alternated(calls, rounds).items():
         row[f"{name}_s"], row[f"{name}_times_s"] = timing["median_s"], timing["times_s"]
+        row[f"{name}_fastest_s"] = timing["fastest_s"]
     row["gradient_over_forward"] = row["gradient_s"] / row["forward_s"]
+    row["gradient_over_forward_fastest"] = row["gradient_fastest_s"] / row["forward_fastest_s"]
     row["load_average"] = load_average()
     print(
         f"gradient {kind} {mode} checkpoint={checkpoint} B={batch}: forward "
