@@ -67,7 +67,12 @@ def run(args) -> int:
     if args.map is not None:
         xs, ys, values = workspace_map(geometry, float(pose[2]), args.measure, args.grid)
         plotting.save_workspace_map(
-            args.map, xs, ys, values, geometry.base, args.measure,
+            args.map,
+            xs,
+            ys,
+            values,
+            geometry.base,
+            args.measure,
             title=f"{args.measure} at phi = {pose[2]:.3g} rad",
         )
         print(f"wrote {args.map}")
