@@ -44,7 +44,7 @@ from rrr3jax.kinematics import (
 from rrr3jax.kinematics.ik import REACHED, TOO_CLOSE, TOO_FAR
 from rrr3jax.params import Geometry
 
-SETTINGS = settings(max_examples=40, deadline=None)
+SETTINGS = settings(max_examples=40, deadline=None, derandomize=True)  # same examples each run
 WORKING_MODES = jnp.array(list(itertools.product([1.0, -1.0], repeat=3)))  # (8, 3)
 REACH_MARGIN = 1e-3  # keep examples whose chains reach with at least this margin
 TYPE_II_MARGIN = 1e-2  # ... and that are this far from a parallel singularity in every mode
