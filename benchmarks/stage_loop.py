@@ -20,7 +20,6 @@ in 0.81x but ran in 1.06x (1.18x in an earlier scratch run); the paper model com
 from __future__ import annotations
 
 import statistics
-import time
 
 import jax
 import jax.numpy as jnp
@@ -29,7 +28,7 @@ import numpy as np
 jax.config.update("jax_enable_x64", True)
 
 import ours  # noqa: E402
-from common import NUM_STEPS, load_average, machine, write_json  # noqa: E402
+from common import NUM_STEPS, alternated, load_average, machine, write_json  # noqa: E402
 
 from rrr3jax.integrators.base import register  # noqa: E402
 
@@ -70,12 +69,8 @@ def compare(kind: str) -> dict:
             compiled[name], seconds = ours.compile_rollout(kind, args, NUM_STEPS, integrator=name)
             compile_s[name].append(seconds["lower_s"] + seconds["compile_s"])
     finals = {name: jax.block_until_ready(compiled[name](*args)) for name in names}
-    run_s = {name: [] for name in names}
-    for _ in range(RUNS):
-        for name in names:
-            start = time.perf_counter()
-            jax.block_until_ready(compiled[name](*args))
-            run_s[name].append(time.perf_counter() - start)
+    calls = {name: (lambda c=compiled[name]: jax.block_until_ready(c(*args))) for name in names}
+    run_s = {name: t["times_s"] for name, t in alternated(calls, RUNS).items()}
     difference = max(
         float(np.max(np.abs(np.asarray(a) - np.asarray(b))))
         for a, b in zip(

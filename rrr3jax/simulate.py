@@ -189,7 +189,7 @@ def rollout(
         body = jax.checkpoint(advance) if checkpoint else advance
         steps = first_index + jnp.arange(save_every)
         group = _steps_per_loop(save_every)
-        if group < save_every:
+        if 1 < group < save_every:  # a group of 1 would only nest a loop of one step
             inner = lambda c, group_steps: (jax.lax.scan(body, c, group_steps)[0], None)  # noqa: E731
             carry, _ = jax.lax.scan(inner, carry, steps.reshape(-1, group))
         else:
