@@ -185,12 +185,14 @@ def make_loss(
     dtype_name: str = "float64",
     checkpoint: bool = False,
     save_every: int | None = None,
+    model=None,
 ):
     """`loss(p (13,)) -> ()`: final-state error of a rollout of `num_steps` steps,
-    `|theta(T) - theta_set|^2 + 0.01 |thetadot(T)|^2`, with the 13 leaves set from p."""
+    `|theta(T) - theta_set|^2 + 0.01 |thetadot(T)|^2`, with the 13 leaves set from p
+    (of `model`, default `model_of(kind)`)."""
     params, home = robot(dtype_name)
     dtype = params.gravity.dtype
-    model = model_of(kind, dtype_name)
+    model = model_of(kind, dtype_name) if model is None else model
     target = set_points(kind, dtype_name, 1)[-1]
     save_every = save_every or num_steps
 

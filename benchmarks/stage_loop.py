@@ -1,25 +1,26 @@
-"""RK4 with its four stages in a loop against rrr3jax's unrolled RK4: compile and run.
+"""RK4's stages in a loop (`stage_loop=True`) against the same stages inlined.
 
-    python benchmarks/stage_loop.py    # writes results/stage_loop.json (about 3 min)
+    python benchmarks/stage_loop.py    # writes results/stage_loop.json (about 6 min)
 
-Unrolled, the four stages put four copies of the rate function in the program
-XLA compiles. In a `lax.fori_loop` the program holds one. This script registers
-that variant under the name `rk4-stage-loop` (in this process only) and compares
-the two on `simulate_batch` at B = 1024, float64, for each model:
-- the trace+lower+compile time, alternating the two from cleared caches;
-- the run time, with the calls alternated;
-- the largest difference of the final states. The variant is the same method, so
-  the difference should be at rounding level.
-
-The variant is not in rrr3jax. Its run on this machine (`results/stage_loop.json`): the
-task model compiled in 0.80x the time and ran in 0.95x; the constrained model compiled
-in 0.81x but ran in 1.06x (1.18x in an earlier scratch run); the paper model compiled in
-1.14x and ran in 2.0x. How it changes the gradient was not measured.
+rrr3jax's `rk4` runs its stages through `rrr3jax.integrators.chained_stages`. With
+the model's `stage_loop` (True for the task and constrained models, False for the
+paper model) the four stages are one loop, each under `jax.checkpoint`, and the
+program holds one copy of the rate function; without, the four calls are inlined (the
+RK4 rrr3jax had before). For each model, at float64, this script compares the two:
+- `forward`: `simulate_batch` at B = 1024: the cold trace+lower+compile time, the
+  variants alternated from cleared caches (`COMPILES` times), the run time with the
+  calls alternated, and the largest difference of the final states (rounding level
+  expected: the same method);
+- `gradient` (task and constrained): the 13-leaf gradient at B = 1 of the benchmark
+  loss (`ours.make_loss`, 1 s, `checkpoint=True` and False) against its own forward
+  pass, all alternated, and the largest difference of the gradients.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import statistics
+import time
 
 import jax
 import jax.numpy as jnp
@@ -30,80 +31,119 @@ jax.config.update("jax_enable_x64", True)
 import ours  # noqa: E402
 from common import NUM_STEPS, alternated, load_average, machine, write_json  # noqa: E402
 
-from rrr3jax.integrators.base import register  # noqa: E402
-
 BATCH = 1024
 COMPILES = 3
 RUNS = 3
-NODES = (0.0, 0.5, 0.5, 1.0)
-WEIGHTS = (1 / 6, 1 / 3, 1 / 3, 1 / 6)
+GRADIENT_ROUNDS = 7
 
 
-@register("rk4-stage-loop", order=4)
-def rk4_stage_loop(vector_field, state, t, dt):
-    """Classic RK4 with stage `i` in iteration `i` of a `fori_loop`:
-    `k_i = f(t + c_i dt, y + c_i dt k_{i-1})`, `y + dt sum_i b_i k_i`."""
-    leaves = jax.tree_util.tree_leaves(state)
-    nodes, weights = (jnp.asarray(v, leaves[0].dtype) for v in (NODES, WEIGHTS))
-
-    def stage(i, carry):
-        rate, total = carry
-        shift = nodes[i] * dt
-        shifted = jax.tree_util.tree_map(lambda y, k: y + shift * k, state, rate)
-        rate = vector_field(t + shift, shifted)
-        return rate, jax.tree_util.tree_map(lambda s, k: s + weights[i] * k, total, rate)
-
-    zeros = jax.tree_util.tree_map(jnp.zeros_like, state)
-    _, total = jax.lax.fori_loop(0, 4, stage, (zeros, zeros))
-    return jax.tree_util.tree_map(lambda y, s: (y + dt * s).astype(y.dtype), state, total)
+VARIANTS = {"inline": False, "loop": True}  # name: the model's stage_loop
 
 
-def compare(kind: str) -> dict:
-    args = ours.batched_arguments(kind, "float64", BATCH)
-    names = ("rk4", "rk4-stage-loop")
-    compile_s = {name: [] for name in names}
+def _largest_difference(a, b) -> float:
+    pairs = zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True)
+    return max(float(np.max(np.abs(np.asarray(x) - np.asarray(y)))) for x, y in pairs)
+
+
+def forward(kind: str) -> dict:
+    arguments = ours.batched_arguments(kind, "float64", BATCH)
+    args = {
+        name: (dataclasses.replace(arguments[0], stage_loop=loop),) + arguments[1:]
+        for name, loop in VARIANTS.items()
+    }
+    compile_s = {name: [] for name in VARIANTS}
     compiled = {}
     for _ in range(COMPILES):
-        for name in names:
+        for name in VARIANTS:
             jax.clear_caches()
-            compiled[name], seconds = ours.compile_rollout(kind, args, NUM_STEPS, integrator=name)
+            compiled[name], seconds = ours.compile_rollout(kind, args[name], NUM_STEPS)
             compile_s[name].append(seconds["lower_s"] + seconds["compile_s"])
-    finals = {name: jax.block_until_ready(compiled[name](*args)) for name in names}
-    calls = {name: (lambda c=compiled[name]: jax.block_until_ready(c(*args))) for name in names}
+    finals = {name: jax.block_until_ready(c(*args[name])) for name, c in compiled.items()}
+    calls = {
+        name: (lambda c=c, a=args[name]: jax.block_until_ready(c(*a)))
+        for name, c in compiled.items()
+    }
     run_s = {name: t["times_s"] for name, t in alternated(calls, RUNS).items()}
-    difference = max(
-        float(np.max(np.abs(np.asarray(a) - np.asarray(b))))
-        for a, b in zip(
-            jax.tree_util.tree_leaves(finals["rk4"].final_state),
-            jax.tree_util.tree_leaves(finals["rk4-stage-loop"].final_state),
-            strict=True,
-        )
-    )
-    median = {name: statistics.median(v) for name, v in run_s.items()}
     row = dict(
         kind=kind,
         batch=BATCH,
-        dtype="float64",
         compile_s=compile_s,
         run_s=run_s,
-        compile_ratio=statistics.median(compile_s["rk4-stage-loop"])
-        / statistics.median(compile_s["rk4"]),
-        run_ratio=median["rk4-stage-loop"] / median["rk4"],
-        max_final_state_difference=difference,
+        max_final_state_difference={
+            name: _largest_difference(finals["inline"].final_state, f.final_state)
+            for name, f in finals.items()
+        },
+        load_average=load_average(),
+    )
+    _ratios(row, "compile_s", "run_s")
+    return row
+
+
+def _ratios(row: dict, *keys: str) -> None:
+    """Adds `<key>_over_inline`: each variant's median over the inline variant's."""
+    for key in keys:
+        medians = {name: statistics.median(v) for name, v in row[key].items()}
+        row[f"{key}_over_inline"] = {n: m / medians["inline"] for n, m in medians.items()}
+        print(
+            f"{row['kind']} {key}: "
+            + ", ".join(
+                f"{n} {m:.4g} s ({row[f'{key}_over_inline'][n]:.2f}x)" for n, m in medians.items()
+            ),
+            flush=True,
+        )
+
+
+def gradient(kind: str, checkpoint: bool) -> dict:
+    """Forward and gradient of the loss at B = 1 for each variant, all calls alternated."""
+    p = jnp.asarray(ours.parameter_vector())
+    calls, values, compile_s = {}, {}, {}
+    for name, loop in VARIANTS.items():
+        model = dataclasses.replace(ours.model_of(kind, "float64"), stage_loop=loop)
+        loss = ours.make_loss(kind, NUM_STEPS, checkpoint=checkpoint, model=model)
+        for part, fn in (("forward", jax.jit(loss)), ("gradient", jax.jit(jax.grad(loss)))):
+            start = time.perf_counter()
+            compiled = fn.lower(p).compile()
+            compile_s[f"{name} {part}"] = time.perf_counter() - start
+            values[f"{name} {part}"] = np.asarray(compiled(p))
+            calls[f"{name} {part}"] = lambda c=compiled: jax.block_until_ready(c(p))
+    timings = alternated(calls, GRADIENT_ROUNDS)
+    row = dict(
+        kind=kind,
+        checkpoint=checkpoint,
+        batch=1,
+        compile_s=compile_s,
+        median_s={key: t["median_s"] for key, t in timings.items()},
+        fastest_s={key: t["fastest_s"] for key, t in timings.items()},
+        gradient_over_forward={
+            name: timings[f"{name} gradient"]["median_s"] / timings[f"{name} forward"]["median_s"]
+            for name in VARIANTS
+        },
+        gradient_over_inline_gradient={
+            name: timings[f"{name} gradient"]["median_s"] / timings["inline gradient"]["median_s"]
+            for name in VARIANTS
+        },
+        max_gradient_difference={
+            name: float(np.max(np.abs(values[f"{name} gradient"] - values["inline gradient"])))
+            for name in VARIANTS
+        },
         load_average=load_average(),
     )
     print(
-        f"{kind}: compile {statistics.median(compile_s['rk4']):.2f} s -> "
-        f"{statistics.median(compile_s['rk4-stage-loop']):.2f} s ({row['compile_ratio']:.2f}x), "
-        f"run {median['rk4']:.3f} s -> {median['rk4-stage-loop']:.3f} s ({row['run_ratio']:.2f}x), "
-        f"final states differ by {difference:.1e}",
+        f"{kind} gradient checkpoint={checkpoint}: "
+        + ", ".join(
+            f"{n} {row['median_s'][n + ' gradient']:.3g} s "
+            f"({row['gradient_over_inline_gradient'][n]:.2f}x inline, "
+            f"{row['gradient_over_forward'][n]:.2f}x its forward)"
+            for n in VARIANTS
+        ),
         flush=True,
     )
     return row
 
 
 def main() -> None:
-    rows = [compare(kind) for kind in ours.KINDS]
+    rows = [forward(kind) for kind in ours.KINDS]
+    rows += [gradient(kind, c) for kind in ("task", "constrained") for c in (True, False)]
     path = write_json("stage_loop", dict(machine=machine(), rows=rows))
     print(f"wrote {path}")
 

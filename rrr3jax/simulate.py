@@ -173,7 +173,9 @@ def rollout(
             return Phase((rates.position, power), (rates.velocity, jnp.zeros_like(power)))
 
         augmented = Phase((state.position, work), (state.velocity, jnp.zeros_like(work)))
-        (position, new_work), (velocity, _) = step(field, augmented, t, dt)
+        (position, new_work), (velocity, _) = step(
+            field, augmented, t, dt, stage_loop=model.stage_loop
+        )
         new_state = model.project(params, Phase(position, velocity))
         finite = jnp.all(jnp.isfinite(new_state.position)) & jnp.all(
             jnp.isfinite(new_state.velocity)

@@ -315,3 +315,35 @@ def test_float32_in_float32_out(name):
         assert out.position.shape == (2, 3)
     final, saved, _ = integrators.integrate(step, promoting_field, state, 0.0, 0.1, 2)
     assert final.position.dtype == saved.velocity.dtype == jnp.float32
+
+
+@pytest.mark.parametrize("name, stages", [("heun", 2), ("rk4", 4)])
+def test_stage_loop_is_the_inlined_method_with_one_copy_of_the_rate(name, stages):
+    """`stage_loop=True` gives the state and the gradient of the inlined stages (to
+    1e-14), in a program with a loop a step, each holding the rate's one tanh, where the
+    inlined program has no loop and a tanh per stage."""
+    step = integrators.get(name)
+
+    def field(t, state):
+        rates = forced_oscillator(t, state)
+        return Phase(rates.position, rates.velocity - 0.1 * jnp.tanh(state.position))
+
+    def final_position(q0, t0, stage_loop):
+        state = Phase(q0, jnp.asarray(INITIAL.velocity))
+        for k in range(3):
+            state = step(field, state, t0 + 0.1 * k, 0.1, stage_loop=stage_loop)
+        return jnp.sum(state.position**2 + state.velocity**2)
+
+    q0, t0 = jnp.asarray(INITIAL.position), jnp.asarray(T0)
+    programs = {}
+    for loop in (True, False):
+        fn = jax.jit(functools.partial(final_position, stage_loop=loop))
+        programs[loop] = fn.lower(q0, t0).compile().as_text()
+        np.testing.assert_allclose(fn(q0, t0), final_position(q0, t0, not loop), rtol=1e-14)
+        gradient = jax.grad(final_position)(q0, t0, loop)
+        expected = jax.grad(final_position)(q0, t0, not loop)
+        np.testing.assert_allclose(gradient, expected, rtol=1e-14)
+    assert programs[True].count(" while(") == 3
+    assert programs[True].count(" tanh(") == 3
+    assert programs[False].count(" while(") == 0
+    assert programs[False].count(" tanh(") == 3 * stages

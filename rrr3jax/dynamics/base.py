@@ -69,7 +69,14 @@ class Diagnostics(NamedTuple):
 
 
 class Model(Protocol):
-    """A dynamics model of the 3RRR."""
+    """A dynamics model of the 3RRR.
+
+    Attributes:
+      stage_loop: whether a multi-stage integrator evaluates the rate in a loop over its
+        stages (static; see `rrr3jax.integrators.chained_stages`).
+    """
+
+    stage_loop: bool
 
     def initial_state(self, params: RobotParams, pose: Array, pose_rate: Array) -> Phase:
         """The model's state for a platform pose (3,) and twist (3,)."""

@@ -166,6 +166,8 @@ class ConstrainedModel:
       projection_iterations: Gauss-Newton iterations of the position projection (static).
       pivot_threshold: smallest Cholesky pivot of `Phi_q M^-1 Phi_q^T` below which the
         state is reported `CONSTRAINT_SINGULAR` (static).
+      stage_loop: whether a multi-stage integrator loops over one compiled copy of the
+        rate (static; see `rrr3jax.integrators.chained_stages`); True, as for `TaskModel`.
     """
 
     baumgarte: tuple[float, float] = dataclasses.field(
@@ -173,6 +175,7 @@ class ConstrainedModel:
     )
     projection_iterations: int = dataclasses.field(default=2, metadata=dict(static=True))
     pivot_threshold: float = dataclasses.field(default=1e-9, metadata=dict(static=True))
+    stage_loop: bool = dataclasses.field(default=True, metadata=dict(static=True))
 
     def initial_state(self, params: RobotParams, pose: Array, pose_rate: Array) -> Phase:
         a = reduced.assemble(params, jnp.asarray(pose), jnp.asarray(pose_rate))

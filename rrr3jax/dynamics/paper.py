@@ -54,10 +54,14 @@ class PaperModel:
     Attributes:
       linearization_pose: (3,) pose `X0` where `Jx`, `Jq` are taken [m, m, rad] (a leaf).
       reading: `"eq31"` or `"eq32_34"` (static), see the module docstring.
+      stage_loop: whether a multi-stage integrator loops over one compiled copy of the
+        rate (static; see `rrr3jax.integrators.chained_stages`). False: the rate is a
+        few 3x3 products, which take less time than the loop's iterations.
     """
 
     linearization_pose: Array
     reading: str = dataclasses.field(default="eq31", metadata=dict(static=True))
+    stage_loop: bool = dataclasses.field(default=False, metadata=dict(static=True))
 
     def __post_init__(self):
         if self.reading not in READINGS:

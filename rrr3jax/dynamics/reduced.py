@@ -185,6 +185,7 @@ class ChainPose(NamedTuple):
     ik_status: Array
 
 
+@jax.jit  # traced once for the several calls of a rollout (rate, status, diagnostics)
 def chain_pose(geometry: Geometry, pose: Array) -> ChainPose:
     """The chains at a pose (3,) in `geometry.working_modes`, from the triangle
     `A_i B_i C_i`: `e(theta_i) = R(m_i gamma_i) (C_i - A_i) / |C_i - A_i|`,
@@ -258,6 +259,7 @@ class Assembled(NamedTuple):
     ik_status: Array
 
 
+@jax.jit  # traced once for the several calls of a rollout (observation, energy, diagnostics)
 def assemble(params: RobotParams, pose: Array, pose_rate: Array) -> Assembled:
     """Joint angles and rates of every link for a pose (3,) and twist (3,), in the
     working modes of `params.geometry` (angles on the branch of `chain_angles`)."""

@@ -38,9 +38,13 @@ class TaskModel:
         5e-4 J at 0.005, and a step of dt = 1e-3 s jumps from 0.02 past the
         singularity (`NOT_ASSEMBLED`). Hence 0.1 (an elbow 5.7 degrees from stretched
         or folded); use `ConstrainedModel` to go closer or through.
+      stage_loop: whether a multi-stage integrator loops over one compiled copy of the
+        rate (static; see `rrr3jax.integrators.chained_stages`). The rate is large, so
+        True: compile time falls, the forward pass runs as fast.
     """
 
     type_i_threshold: float = dataclasses.field(default=0.1, metadata=dict(static=True))
+    stage_loop: bool = dataclasses.field(default=True, metadata=dict(static=True))
 
     def initial_state(self, params: RobotParams, pose: Array, pose_rate: Array) -> Phase:
         return Phase(jnp.asarray(pose), jnp.asarray(pose_rate))

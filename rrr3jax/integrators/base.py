@@ -2,7 +2,8 @@
 
 An integrator is a pure, stateless function `step(vector_field, state, t, dt)`
 that advances a `Phase` by one fixed step. Each integrator module registers its
-step under a config name with `register`; `get` looks a name up.
+step under a config name with `register`; `get` looks a name up. Runge-Kutta
+methods whose stages each use the previous stage's rate share `chained_stages`.
 """
 
 from __future__ import annotations
@@ -37,7 +38,13 @@ class Integrator(Protocol):
     """A fixed-step integrator: one step of `d(state)/dt = vector_field(t, state)`."""
 
     def __call__(
-        self, vector_field: VectorField, state: Phase, t: ArrayLike, dt: ArrayLike
+        self,
+        vector_field: VectorField,
+        state: Phase,
+        t: ArrayLike,
+        dt: ArrayLike,
+        *,
+        stage_loop: bool = True,
     ) -> Phase:
         """Advance `state` from `t` to `t + dt`.
 
@@ -46,6 +53,9 @@ class Integrator(Protocol):
           state: the state at `t`, leaves of any shape.
           t: () time at the start of the step [s].
           dt: () step size [s].
+          stage_loop: for a method of several stages, evaluate them in a loop over one
+            compiled copy of `vector_field` (see `chained_stages`); else inline them.
+            Static; a one-stage method has nothing to loop over.
 
         Returns:
           The state at `t + dt`, with the structure and leaf dtypes of `state`.
@@ -133,3 +143,49 @@ def advance(tree: Any, dt: ArrayLike, rates: Sequence[Any], weights: Sequence[fl
         return jnp.asarray(x + dt * increment, dtype=jnp.result_type(x, float))
 
     return jax.tree_util.tree_map(leaf, tree, *rates)
+
+
+def chained_stages(
+    vector_field: VectorField,
+    state: Any,
+    t: ArrayLike,
+    dt: ArrayLike,
+    nodes: Sequence[float],
+    weights: Sequence[float],
+    stage_loop: bool,
+) -> Any:
+    """One step of an explicit Runge-Kutta method whose stage i uses only stage i - 1:
+    `k_i = f(t + c_i dt, y + c_i dt k_{i-1})`, `y_{n+1} = y + dt sum_i b_i k_i`.
+
+    With `stage_loop` the stages are the iterations of one loop, each under
+    `jax.checkpoint`: XLA compiles one copy of the rate function instead of one per
+    stage, and reverse-mode differentiation stores a stage's input, not its
+    intermediates, and recomputes the stage from it. Without, the stages are inlined.
+
+    Args:
+      vector_field: `vector_field(t, state) -> rates` with the structure of `state`.
+      state: the state at `t`, a pytree of arrays.
+      t: () time at the start of the step [s].
+      dt: () step size [s].
+      nodes: `c_i`, one Python float per stage, `c_0 = 0`.
+      weights: `b_i`, one Python float per stage.
+      stage_loop: loop over the stages (static).
+
+    Returns:
+      The state at `t + dt`, with the structure and leaf dtypes of `state`.
+    """
+    dtype = jnp.result_type(dt, float)
+    rate_shapes = jax.eval_shape(vector_field, t, state)
+    zero_rates = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), rate_shapes)
+
+    def stage(carry, coefficients):
+        previous, total = carry
+        offset, weight = coefficients
+        rate = vector_field(t + offset, advance(state, offset, [previous], [1.0]))
+        total = jax.tree_util.tree_map(lambda s, r: s + (weight * r).astype(s.dtype), total, rate)
+        return (rate, total), None
+
+    coefficients = (jnp.asarray(nodes, dtype) * dt, jnp.asarray(weights, dtype))
+    body, unroll = (jax.checkpoint(stage), 1) if stage_loop else (stage, len(nodes))
+    (_, total), _ = jax.lax.scan(body, (zero_rates, zero_rates), coefficients, unroll=unroll)
+    return advance(state, dt, [total], [1.0])

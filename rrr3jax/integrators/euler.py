@@ -9,7 +9,9 @@ from rrr3jax.phase import Phase
 
 
 @register("euler", order=1)
-def euler(vector_field: VectorField, state: Phase, t: ArrayLike, dt: ArrayLike) -> Phase:
+def euler(
+    vector_field: VectorField, state: Phase, t: ArrayLike, dt: ArrayLike, *, stage_loop: bool = True
+) -> Phase:
     """One explicit Euler step, `y_{n+1} = y_n + dt f(t_n, y_n)`.
 
     Energy of an undamped oscillator grows by a factor `1 + (w dt)^2` a step;
@@ -20,6 +22,7 @@ def euler(vector_field: VectorField, state: Phase, t: ArrayLike, dt: ArrayLike) 
       state: the state at `t`, leaves of any shape.
       t: () time at the start of the step [s].
       dt: () step size [s].
+      stage_loop: ignored (one stage).
 
     Returns:
       The state at `t + dt`, with the structure and leaf dtypes of `state`.

@@ -4,26 +4,31 @@ from __future__ import annotations
 
 from jax.typing import ArrayLike
 
-from rrr3jax.integrators.base import VectorField, advance, register
+from rrr3jax.integrators.base import VectorField, chained_stages, register
 from rrr3jax.phase import Phase
 
 
 @register("rk4", order=4)
-def rk4(vector_field: VectorField, state: Phase, t: ArrayLike, dt: ArrayLike) -> Phase:
-    """One classic RK4 step (four rate evaluations).
+def rk4(
+    vector_field: VectorField,
+    state: Phase,
+    t: ArrayLike,
+    dt: ArrayLike,
+    *,
+    stage_loop: bool = True,
+) -> Phase:
+    """One classic RK4 step (four rate evaluations, `chained_stages`).
 
     Args:
       vector_field: `vector_field(t, state) -> Phase` of rates.
       state: the state at `t`, leaves of any shape.
       t: () time at the start of the step [s].
       dt: () step size [s].
+      stage_loop: loop over the stages (see `chained_stages`) or inline them.
 
     Returns:
       The state at `t + dt`, with the structure and leaf dtypes of `state`.
     """
-    half = 0.5 * dt
-    k1 = vector_field(t, state)
-    k2 = vector_field(t + half, advance(state, half, [k1], [1.0]))
-    k3 = vector_field(t + half, advance(state, half, [k2], [1.0]))
-    k4 = vector_field(t + dt, advance(state, dt, [k3], [1.0]))
-    return advance(state, dt, [k1, k2, k3, k4], [1 / 6, 1 / 3, 1 / 3, 1 / 6])
+    return chained_stages(
+        vector_field, state, t, dt, (0.0, 0.5, 0.5, 1.0), (1 / 6, 1 / 3, 1 / 3, 1 / 6), stage_loop
+    )

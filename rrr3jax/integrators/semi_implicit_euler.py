@@ -10,7 +10,7 @@ from rrr3jax.phase import Phase
 
 @register("semi_implicit_euler", order=1)
 def semi_implicit_euler(
-    vector_field: VectorField, state: Phase, t: ArrayLike, dt: ArrayLike
+    vector_field: VectorField, state: Phase, t: ArrayLike, dt: ArrayLike, *, stage_loop: bool = True
 ) -> Phase:
     """One symplectic Euler step, velocity first.
 
@@ -25,6 +25,7 @@ def semi_implicit_euler(
       state: the state at `t`, leaves of any shape.
       t: () time at the start of the step [s].
       dt: () step size [s].
+      stage_loop: ignored (one stage).
 
     Returns:
       The state at `t + dt`, with the structure and leaf dtypes of `state`.
