@@ -136,7 +136,9 @@ def rollout(
     `num_steps`, `save_every`, `integrator`, `control` and `checkpoint` are static;
     every other argument is a pytree of array leaves. `checkpoint=True` makes
     reverse-mode differentiation store a step's state, not its intermediates, and
-    recompute the step from it (`jax.checkpoint` on each step). With several saved
+    recompute the step from it (`jax.checkpoint` on each step). Without it, a model with
+    `stage_loop` still stores only each integrator stage's input (see
+    `integrators.chained_stages`). With several saved
     samples it also keeps only one state per saved sample and recomputes the
     `save_every` steps between them (`jax.checkpoint` on each block): memory then
     grows with the saved samples plus `save_every`, not the steps, for one more

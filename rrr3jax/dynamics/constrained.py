@@ -49,6 +49,7 @@ class _Blocks(NamedTuple):
     platform_inverse_mass: Array
 
 
+@jax.jit  # traced once for the several calls of a rollout (rate, projection, status)
 def _blocks(params: RobotParams, q: Array) -> _Blocks:
     jac = bodies.constraint_jacobian(params, q)
     chains, platform = bodies.mass_blocks(params, q)
@@ -150,6 +151,7 @@ def _block_solve(s: Array, rhs: Array) -> Array:
     return jnp.stack([x0, x1, x2])
 
 
+@jax.jit  # traced once for the status of a rollout's first state, steps and samples
 def _min_pivot(s: Array) -> Array:
     """Smallest diagonal entry of the Cholesky factor of `s` (3, 2, 3, 2) (NaN where not SPD)."""
     return jnp.min(_block_cholesky(s).pivots)
