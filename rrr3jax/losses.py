@@ -10,9 +10,10 @@ against the reference `r(t)` (dimensionless) and `u = tau / torque_scale`:
 - `effort`: `int sum_j u_j^2 dt` [s].
 - `overshoot`: `int sum_j [k softplus(s_j / k)]^2 dt` [s], with `s_j` the signed
   overshoot of joint j beyond its final target as a fraction of its step
-  (`(theta_j - r_j) / delta_j`, `delta = r(T) - theta(0)`; joints that do not
-  step are left out) and `k = overshoot_softness`. Without overshoot it is at
-  most `(k ln 2)^2` per joint and second; where it overshoots by more than `k`,
+  (`(theta_j - r_j) / delta_j`, `delta = r(T) - theta(0)`, 0 within rounding as in
+  `rrr3jax.metrics.step_of`; joints that do not step are left out) and
+  `k = overshoot_softness`. Without overshoot it is at most `(k ln 2)^2` per joint
+  and second; where it overshoots by more than `k`,
   `int s^2 dt`.
 - `torque_limit`: `int sum_j [k softplus((|tau_j| - limit_j) / k) / torque_scale]^2 dt`
   [s], `k = torque_softness * limit_j`; 0 for an infinite limit. It sees the
@@ -39,7 +40,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from rrr3jax.dynamics.base import OK
-from rrr3jax.metrics import error_integrals, trapezoid
+from rrr3jax.metrics import error_integrals, step_of, trapezoid
 from rrr3jax.params import RobotParams
 from rrr3jax.simulate import Trajectory
 
@@ -59,8 +60,7 @@ def _soft_positive(x: Array, softness) -> Array:
 def overshoot(t: Array, theta: Array, target: Array, band: float, softness: float) -> Array:
     """`int sum_j [k softplus(s_j / k)]^2 dt` [s] over samples `t` (N,), angles (N, 3),
     target (N, 3) (its last row is the final target); see the module docstring."""
-    delta = target[-1] - theta[0]
-    step = jnp.max(jnp.abs(delta))
+    delta, step = step_of(target[-1], theta[0])
     stepped = jnp.abs(delta) > band * step
     signed = (theta - target[-1]) / jnp.where(stepped, delta, 1.0)
     penalty = jnp.where(stepped, _soft_positive(signed, softness) ** 2, 0.0)
@@ -82,8 +82,7 @@ def settling_time(t: Array, theta: Array, target: Array, band: float, softness: 
     time of `rrr3jax.metrics` to about the time the error takes to cross the soft
     edge (`softness` of the band): within `0.1 tc` for `exp(-t / tc)`, 0.4% late
     for a critically damped step sampled at 1 ms."""
-    delta = target[-1] - theta[0]
-    step = jnp.max(jnp.abs(delta))
+    _, step = step_of(target[-1], theta[0])
     width = band * jnp.where(step > 0, step, 1.0)
     # the largest joint error, smoothed over a tenth of the band edge (biased up by at
     # most that times ln 3, against the edge's own width softness * width)

@@ -6,6 +6,7 @@ response to a joint set point: the target `r` (3,) (or one per saved sample,
 Definitions, on the saved samples:
 
 - step size `S = max_j |delta_j|`; joint j is *stepped* if `|delta_j| > band * S`.
+  A step no larger than rounding (`step_of`) counts as none: `delta = 0`, `S = 0`.
 - settling time (band 2%): the time after which every joint stays within
   `|r_j - theta_j| <= band * S` of its target, i.e. the last time any joint
   leaves its band (linearly interpolated between samples); 0 if no joint ever
@@ -140,6 +141,18 @@ def _settling_time(t: Array, distance: Array, band, hold) -> Array:
     return jnp.where(jnp.any(outside), time, jnp.zeros_like(time))
 
 
+def step_of(final_target: Array, initial: Array) -> tuple[Array, Array]:
+    """`(delta (3,), S ())`: the step `r_final - y0` [rad] and its size `max_j |delta_j|`,
+    both 0 where `S` is within rounding of `r_final`, `64 eps (1 + max_j |r_final_j|)`
+    (a robot that starts on its target: the initial angles, rebuilt by inverse
+    kinematics, may differ from the target's by an ulp, and a step of an ulp would
+    scale the step metrics and losses by 1e16)."""
+    delta = final_target - initial
+    rounding = 64 * jnp.finfo(delta.dtype).eps * (1 + jnp.max(jnp.abs(final_target)))
+    delta = jnp.where(jnp.max(jnp.abs(delta)) > rounding, delta, jnp.zeros_like(delta))
+    return delta, jnp.max(jnp.abs(delta))
+
+
 def response_metrics(
     trajectory: Trajectory,
     target: Array,
@@ -160,8 +173,7 @@ def response_metrics(
     t, theta = trajectory.t, trajectory.theta
     target = jnp.broadcast_to(target, theta.shape)
     error = target - theta
-    delta = target[-1] - theta[0]
-    step = jnp.max(jnp.abs(delta))
+    delta, step = step_of(target[-1], theta[0])
     has_step = step > 0
     scale = jnp.where(has_step, step, 1.0)
     settling = _settling_time(t, jnp.max(jnp.abs(error), axis=-1), band * scale, hold)

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from rrr3jax import losses
 from rrr3jax.metrics import error_integrals, response_metrics
 from rrr3jax.phase import Phase
 from rrr3jax.simulate import Trajectory
@@ -148,6 +149,15 @@ def test_unreached_targets_held_poses_and_failures():
     assert float(m.settling_time) == 0.0
     assert np.isnan(m.rise_time) and np.isnan(m.overshoot)
     assert float(m.iae) == 0.0
+    # held an ulp off a target of ~1.4 rad (initial angles rebuilt by inverse
+    # kinematics): still no step, where a step of an ulp made the loss's overshoot 1e30
+    target = np.array([1.38744337, 3.48183848, -0.70695172])
+    off = np.broadcast_to(np.nextafter(target, 10.0), (N, 3))
+    m = metrics(trajectory(off), jnp.asarray(target))
+    assert float(m.settling_time) == 0.0 and np.isnan(m.overshoot)
+    targets = jnp.broadcast_to(jnp.asarray(target), (N, 3))
+    overshoot = losses.overshoot(jnp.asarray(T), jnp.asarray(off), targets, 0.02, 0.05)
+    assert 0.0 == float(overshoot)
 
     status = np.zeros(N, np.int32)
     status[4000:] = 2  # type II from sample 4000 (t = 0.4 s), kept as rollout keeps it
