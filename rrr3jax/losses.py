@@ -13,8 +13,7 @@ against the reference `r(t)` (dimensionless) and `u = tau / torque_scale`:
   (`(theta_j - r_j) / delta_j`, `delta = r(T) - theta(0)`, 0 within rounding as in
   `rrr3jax.metrics.step_of`; joints that do not step are left out) and
   `k = overshoot_softness`. Without overshoot it is at most `(k ln 2)^2` per joint
-  and second; where it overshoots by more than `k`,
-  `int s^2 dt`.
+  and second; where it overshoots by more than `k`, `int s^2 dt`.
 - `torque_limit`: `int sum_j [k softplus((|tau_j| - limit_j) / k) / torque_scale]^2 dt`
   [s], `k = torque_softness * limit_j`; 0 for an infinite limit. It sees the
   torque the actuators deliver: keep `limit` below a hard `Actuation.torque_limit`.
