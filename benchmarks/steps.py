@@ -32,8 +32,7 @@ def step_function(model, controller, params, gains, reference, actuation, dt, pa
         raise ValueError(f"unknown part {part!r}: choose one of {PARTS}")
     step = integrators.get("rk4")
 
-    def torque_at(state, t):
-        observation = model.observe(params, state)
+    def torque_of(observation, t):
         tau = controller.torque(gains, params, observation, reference, t)
         return jnp.clip(tau, -actuation.torque_limit, actuation.torque_limit)
 
@@ -43,16 +42,16 @@ def step_function(model, controller, params, gains, reference, actuation, dt, pa
         if part == "field":
 
             def plain(time, current):
-                return model.vector_field(params, current, torque_at(current, time))
+                return model.controlled_rates(params, current, lambda o: torque_of(o, time))[0]
 
             return ((step(plain, state, t, dt), work), status)
 
         def field(time, augmented):
             (position, _), (velocity, _) = augmented
-            current = Phase(position, velocity)
-            tau = torque_at(current, time)
-            rates = model.vector_field(params, current, tau)
-            power = jnp.dot(tau, model.observe(params, current).theta_rate)
+            rates, observation, tau = model.controlled_rates(
+                params, Phase(position, velocity), lambda o: torque_of(o, time)
+            )
+            power = jnp.dot(tau, observation.theta_rate)
             return Phase((rates.position, power), (rates.velocity, jnp.zeros_like(power)))
 
         augmented = Phase((state.position, work), (state.velocity, jnp.zeros_like(work)))

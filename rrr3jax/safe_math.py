@@ -2,8 +2,22 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 from jax import Array
+
+
+@jax.custom_jvp
+def quotient(a: Array, b: Array) -> Array:
+    """`a / b`, differentiated as `(da - (a / b) db) / b` with one reciprocal of `b`."""
+    return a / b
+
+
+@quotient.defjvp
+def _quotient_jvp(primals, tangents):
+    (a, b), (da, db) = primals, tangents
+    q = a / b
+    return q, (da - q * db) * (1.0 / b)
 
 
 def safe_sqrt(x: Array, floor: float = 0.0) -> Array:

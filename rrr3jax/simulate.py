@@ -163,12 +163,14 @@ def rollout(
     step = integrators.get(integrator)
     sampled = control == "sampled"
 
-    def torque_at(state: Phase, t: Array, index: Array) -> Array:
-        observation = model.observe(params, state)
+    def torque_of(observation: Observation, t: Array, index: Array) -> Array:
         if sampled:
             observation = _noisy(observation, actuation, index)
         tau = controller.torque(gains, params, observation, reference, t)
         return jnp.clip(tau, -actuation.torque_limit, actuation.torque_limit)
+
+    def torque_at(state: Phase, t: Array, index: Array) -> Array:
+        return torque_of(model.observe(params, state), t, index)
 
     def advance(carry, index):
         (state, work), status = carry
@@ -178,10 +180,11 @@ def rollout(
         @jax.jit  # traced, batched and lowered once for all the integrator's stages
         def field(time, augmented: Phase) -> Phase:
             (position, _), (velocity, _) = augmented
-            current = Phase(position, velocity)
-            tau = held if sampled else torque_at(current, time, index)
-            rates = model.vector_field(params, current, tau)
-            power = jnp.dot(tau, model.observe(params, current).theta_rate)
+            control = (lambda _: held) if sampled else (lambda o: torque_of(o, time, index))
+            rates, observation, tau = model.controlled_rates(
+                params, Phase(position, velocity), control
+            )
+            power = jnp.dot(tau, observation.theta_rate)
             return Phase((rates.position, power), (rates.velocity, jnp.zeros_like(power)))
 
         augmented = Phase((state.position, work), (state.velocity, jnp.zeros_like(work)))
@@ -263,10 +266,14 @@ simulate = jax.jit(
 simulate.__doc__ = "Jitted `rollout`: " + (rollout.__doc__ or "")
 
 
-DEFAULT_CHUNK = 256
+DEFAULT_CHUNK = 128
 """Robots per vmapped chunk of `simulate_batch`. A chunk's working set must stay in
-cache: on this project's 2-core CPU the task model runs 6.8e5 robot-steps/s per
-core in chunks of 256 and 3.5e5 as one batch of 1024 (`benchmarks/throughput.py`)."""
+cache: on this project's 2-core CPU the task model ran 6.8e5 robot-steps/s per
+core in chunks of 256 and 3.5e5 as one batch of 1024 (`benchmarks/throughput.py`).
+Since `Model.controlled_rates` it keeps more (B, 3) values live, and at B = 4096 ran
+5.9e5 robot-steps/s in chunks of 128, 5.2e5 in chunks of 256 and 5.7e5 in chunks of 64
+(the code before it: 5.9e5, 5.6e5, 5.5e5); the constrained model 2.22e5 and 2.26e5 at
+B = 1024 in chunks of 128 and 256 (session 8, scratch runs of `ours.compile_rollout`)."""
 
 
 def batch_mesh(devices=None) -> Mesh:

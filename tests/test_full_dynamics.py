@@ -359,6 +359,12 @@ def _random_states(count, seed):
     return poses, rng.normal(size=(count, 3)), rng.normal(size=(count, 3))
 
 
+def _feedback(observation):
+    """Torques (3,) that depend on every part of an observation."""
+    theta, theta_rate, pose, pose_rate = observation
+    return jnp.tanh(theta) - 0.3 * theta_rate + 0.2 * pose - 0.1 * pose_rate
+
+
 def _terms_at(params, pose, pose_rate, tau):
     """Everything the structure tests compare at one state, by two routes each."""
     a = reduced.assemble(params, pose, pose_rate)
@@ -421,6 +427,12 @@ def _terms_at(params, pose, pose_rate, tau):
     ):
         rates = model.vector_field(params, state, tau)
         observation, flow = jax.jvp(functools.partial(model.observe, params), (state,), (rates,))
+        out[f"{name}_controlled"] = model.controlled_rates(params, state, _feedback)
+        out[f"{name}_apart"] = (
+            model.vector_field(params, state, _feedback(observation)),
+            observation,
+            _feedback(observation),
+        )
         out[f"{name}_pose_accel"] = flow.pose_rate
         out[f"{name}_joint_accel"] = flow.theta_rate
         out[f"{name}_tau_joint"] = model.inverse_dynamics(params, observation, flow.theta_rate)
@@ -510,6 +522,18 @@ def test_inverse_dynamics_recovers_the_torques_of_forward_dynamics(regular, form
                 rtol=1e-11,
                 atol=1e-11,
             )
+
+
+@pytest.mark.parametrize("formulation", ["constrained", "task"])
+def test_controlled_rates_are_the_observation_torque_and_vector_field_apart(regular, formulation):
+    """`controlled_rates` (one evaluation of the kinematics for the task model) against
+    `observe`, the controller and `vector_field` called one after another."""
+    for s in regular:
+        jax.tree_util.tree_map(
+            lambda shared, apart: np.testing.assert_allclose(shared, apart, rtol=1e-13, atol=1e-13),
+            s[f"{formulation}_controlled"],
+            s[f"{formulation}_apart"],
+        )
 
 
 def test_constrained_accelerations_satisfy_the_constraints_with_multipliers(regular):

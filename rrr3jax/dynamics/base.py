@@ -7,6 +7,7 @@ takes the robot's `RobotParams` and one robot's state; batch with `jax.vmap`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple, Protocol
 
 from jax import Array
@@ -87,6 +88,13 @@ class Model(Protocol):
     def observe(self, params: RobotParams, state: Phase) -> Observation:
         """Joint and platform coordinates of a state."""
 
+    def controlled_rates(
+        self, params: RobotParams, state: Phase, torque: Callable[[Observation], Array]
+    ) -> tuple[Phase, Observation, Array]:
+        """`(vector_field(tau), observation, tau)` with `tau = torque(observe(state))`, the
+        observation and the rates from one evaluation of what they share (XLA does not
+        merge two once its loop passes have run)."""
+
     def energy(self, params: RobotParams, state: Phase) -> Array:
         """Kinetic plus potential energy () [J] (zero potential at y = 0)."""
 
@@ -118,3 +126,12 @@ class Model(Protocol):
         self, params: RobotParams, observation: Observation, pose_acceleration: Array
     ) -> Array:
         """Torques (3,) producing `Xddot` (3,) from an observed state."""
+
+
+def controlled_rates_apart(
+    model: Model, params: RobotParams, state: Phase, torque: Callable[[Observation], Array]
+) -> tuple[Phase, Observation, Array]:
+    """`Model.controlled_rates` of a model whose observation shares nothing with its rates."""
+    observation = model.observe(params, state)
+    tau = torque(observation)
+    return model.vector_field(params, state, tau), observation, tau

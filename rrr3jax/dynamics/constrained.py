@@ -18,6 +18,7 @@ onto `Phi_q qdot = 0` in the metric of `M` (kinetic energy is changed least).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -25,7 +26,13 @@ import jax.numpy as jnp
 from jax import Array
 
 from rrr3jax.dynamics import bodies, reduced
-from rrr3jax.dynamics.base import CONSTRAINT_SINGULAR, OK, Diagnostics, Observation
+from rrr3jax.dynamics.base import (
+    CONSTRAINT_SINGULAR,
+    OK,
+    Diagnostics,
+    Observation,
+    controlled_rates_apart,
+)
 from rrr3jax.dynamics.health import configuration_diagnostics
 from rrr3jax.kinematics.jacobians import platform_wrench
 from rrr3jax.kinematics.positions import distal_angles
@@ -213,6 +220,11 @@ class ConstrainedModel:
     def observe(self, params: RobotParams, state: Phase) -> Observation:
         q, qdot = state
         return Observation(q[:3], qdot[:3], q[6:], qdot[6:])
+
+    def controlled_rates(
+        self, params: RobotParams, state: Phase, torque: Callable[[Observation], Array]
+    ) -> tuple[Phase, Observation, Array]:
+        return controlled_rates_apart(self, params, state, torque)
 
     def energy(self, params: RobotParams, state: Phase) -> Array:
         q, qdot = state

@@ -29,12 +29,13 @@ constant (eq. 19 "Jx, Jq constant"). The pose deviation is `X = J q`,
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 from jax import Array
 
-from rrr3jax.dynamics.base import OK, Diagnostics, Observation
+from rrr3jax.dynamics.base import OK, Diagnostics, Observation, controlled_rates_apart
 from rrr3jax.kinematics.ik import inverse_kinematics, working_modes_of
 from rrr3jax.kinematics.jacobians import jacobian_q_diagonal, jacobian_x
 from rrr3jax.kinematics.positions import closure_error
@@ -104,6 +105,11 @@ class PaperModel:
         _, _, jac = self.linearization(params)
         q, qdot = state
         return Observation(q, qdot, jac @ q, jac @ qdot)
+
+    def controlled_rates(
+        self, params: RobotParams, state: Phase, torque: Callable[[Observation], Array]
+    ) -> tuple[Phase, Observation, Array]:
+        return controlled_rates_apart(self, params, state, torque)
 
     def energy(self, params: RobotParams, state: Phase) -> Array:
         """`qdot^T D_q qdot / 2 - m_p gravity . (J q)_xy` (eq. 27), relative to `X0`.

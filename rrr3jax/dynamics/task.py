@@ -11,6 +11,7 @@ distance to one and its `status` turns `TYPE_I_SINGULAR` below `type_i_threshold
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -50,13 +51,22 @@ class TaskModel:
         return Phase(jnp.asarray(pose), jnp.asarray(pose_rate))
 
     def vector_field(self, params: RobotParams, state: Phase, tau: Array) -> Phase:
-        frames = reduced.chain_pose(params.geometry, state.position).frames
-        terms = reduced.task_terms_at(params, frames, state.velocity)
-        return Phase(state.velocity, reduced.pose_acceleration(terms, tau))
+        return self.controlled_rates(params, state, lambda _: tau)[0]
 
     def observe(self, params: RobotParams, state: Phase) -> Observation:
         a = reduced.assemble(params, state.position, state.velocity)
         return Observation(a.q[:3], a.qdot[:3], state.position, state.velocity)
+
+    def controlled_rates(
+        self, params: RobotParams, state: Phase, torque: Callable[[Observation], Array]
+    ) -> tuple[Phase, Observation, Array]:
+        pose, pose_rate = state
+        chains = reduced.chain_pose(params.geometry, pose)
+        terms = reduced.task_terms_at(params, chains.frames, pose_rate)
+        theta, _ = reduced.chain_angles(params.geometry, chains)
+        observation = Observation(theta, terms.chain_rates[:, 0], pose, pose_rate)
+        tau = torque(observation)
+        return Phase(pose_rate, reduced.pose_acceleration(terms, tau)), observation, tau
 
     def energy(self, params: RobotParams, state: Phase) -> Array:
         a = reduced.assemble(params, state.position, state.velocity)
