@@ -242,7 +242,8 @@ def chain_angles(geometry: Geometry, chains: ChainPose) -> tuple[Array, Array]:
 def _angle_of(angle: Array, cos: Array, sin: Array) -> Array:
     """`angle`, differentiated through its unit direction `(cos, sin)` as
     `cos dsin - sin dcos`: without the divisions of the two `atan2` it is made of (the
-    gradient of a rollout took 0.95x the time)."""
+    13-leaf gradient of a 1 s rollout took 0.95x the time: session 8, scratch runs in 4
+    alternated pairs of processes, not kept as a script)."""
     return angle
 
 
