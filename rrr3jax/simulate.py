@@ -148,9 +148,8 @@ def rollout(
     reverse-mode differentiation store a step's state, not its intermediates, and
     recompute the step from it (`jax.checkpoint` on each step). Without it, a model with
     `stage_loop` still stores only each integrator stage's input (see
-    `integrators.chained_stages`), and every step only the input of `model.settle`
-    (under `jax.checkpoint`: the constrained model's projection would otherwise store
-    182 intermediates a step, each written by its own kernel). With several saved
+    `integrators.chained_stages`; the constrained model's `settle` stores its settled
+    positions, see `ConstrainedModel.settle`). With several saved
     samples it also keeps only one state per saved sample and recomputes the
     `save_every` steps between them (`jax.checkpoint` on each block): memory then
     grows with the saved samples plus `save_every`, not the steps, for one more
@@ -193,7 +192,7 @@ def rollout(
         (position, new_work), (velocity, _) = step(
             field, augmented, t, dt, stage_loop=model.stage_loop
         )
-        new_state, settled = jax.checkpoint(model.settle)(params, Phase(position, velocity))
+        new_state, settled = model.settle(params, Phase(position, velocity))
         finite = jnp.all(jnp.isfinite(new_state.position)) & jnp.all(
             jnp.isfinite(new_state.velocity)
         )

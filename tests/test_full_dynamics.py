@@ -544,6 +544,43 @@ def test_constrained_accelerations_satisfy_the_constraints_with_multipliers(regu
         np.testing.assert_allclose(s["phi_q"].T @ multipliers, s["constraint_force"], atol=1e-11)
 
 
+def _dense_accelerations(params, q, qdot, tau):
+    """`qddot` (9,) of the dense 18x18 KKT system, `Phi_q` and its bias by autodiff of the
+    constraints, solved by `jnp.linalg.solve` (differentiated by JAX's own rule)."""
+
+    def phi_q(q):
+        return jax.jacobian(lambda q: bodies.constraints(params, q).ravel())(q)
+
+    bias = jax.jvp(lambda q: phi_q(q) @ qdot, (q,), (qdot,))[1]
+    forces = bodies.applied_forces(params, q, qdot, tau) - bodies.velocity_forces(params, q, qdot)
+    jac = phi_q(q)
+    kkt = jnp.block([[bodies.mass_matrix(params, q), jac.T], [jac, jnp.zeros((6, 6))]])
+    return jnp.linalg.solve(kkt, jnp.concatenate([forces, -bias]))[:9]
+
+
+def test_constrained_acceleration_derivatives_match_the_dense_kkt_solve(regular):
+    """The block solve's implicit tangent (and its transpose, reverse mode) against the
+    derivative of a dense solve, in every input of one state and in the platform mass."""
+    params = _lopsided_params()
+    s = regular[0]
+
+    def ours(platform_mass, q, qdot, tau):
+        p = params._replace(inertia=params.inertia._replace(platform_mass=platform_mass))
+        return ConstrainedModel().vector_field(p, Phase(q, qdot), tau).velocity
+
+    def dense(platform_mass, q, qdot, tau):
+        p = params._replace(inertia=params.inertia._replace(platform_mass=platform_mass))
+        return _dense_accelerations(p, q, qdot, tau)
+
+    args = (params.inertia.platform_mass, *(jnp.asarray(s[k]) for k in ("q", "qdot", "tau")))
+    argnums = tuple(range(4))
+    expected = jax.jit(jax.jacfwd(dense, argnums))(*args)
+    for derivative in (jax.jacfwd, jax.jacrev):
+        got = jax.jit(derivative(ours, argnums))(*args)
+        for g, e in zip(got, expected, strict=True):
+            np.testing.assert_allclose(g, e, rtol=1e-9, atol=1e-9 * np.max(np.abs(e)))
+
+
 def _reference_accelerations(params, q, qdot, tau):
     """`(theta, psi, X)` accelerations (9,) of the SciPy model at one of our states."""
     relative = np.concatenate([q[:3], q[3:6] - q[:3], q[6:]])
@@ -614,6 +651,53 @@ def test_cli_simulates_canonical_1_through_the_singularities(tmp_path, capsys, r
     np.testing.assert_allclose([t for t, _ in type_i], [t for t, _ in events], atol=1.5e-3)
     np.testing.assert_allclose(type_ii, expected["type_ii_times"], atol=1.5e-3)
     assert "status: ok" in printed
+
+
+def test_constrained_projection_tangent_matches_central_differences_of_its_iterations():
+    """`settle`'s implicit tangent (forward and reverse mode) against central differences
+    of the Gauss-Newton iterations themselves, from a drifted state of the lopsided robot,
+    in a random direction of the state, of the link lengths, the base and the inertias.
+    The tangent leaves out terms in the residuals the projection removes: their share is
+    linear in the drift (4e-10 of the tangent at a drift of 1e-9, 4e-8 at 1e-7, 4e-6 at 1e-5)."""
+    params, model = _lopsided_params(), ConstrainedModel()
+    start = model.initial_state(params, jnp.asarray(home_pose()) + 0.02, jnp.ones(3))
+    rng = np.random.default_rng(3)
+    drifted = Phase(start.position + 1e-7 * rng.normal(size=9), start.velocity)
+    zeros = jax.tree_util.tree_map(jnp.zeros_like, params)
+    direction = (
+        zeros._replace(
+            geometry=zeros.geometry._replace(
+                proximal_length=jnp.asarray(rng.normal(size=3)),
+                distal_length=jnp.asarray(rng.normal(size=3)),
+                base=jnp.asarray(rng.normal(size=(3, 2))),
+            ),
+            inertia=zeros.inertia._replace(
+                platform_mass=jnp.asarray(rng.normal()),
+                proximal_mass=jnp.asarray(rng.normal(size=3)),
+            ),
+        ),
+        Phase(jnp.asarray(rng.normal(size=9)), jnp.asarray(rng.normal(size=9))),
+    )
+
+    def project(params, state):
+        return jnp.concatenate(model.project(params, state))
+
+    h = 1e-6
+    shifted = [
+        jax.tree_util.tree_map(lambda x, d, s=s: x + s * h * d, (params, drifted), direction)
+        for s in (1, -1)
+    ]
+    central = (jax.jit(project)(*shifted[0]) - jax.jit(project)(*shifted[1])) / (2 * h)
+    forward = jax.jit(lambda: jax.jvp(project, (params, drifted), direction)[1])()
+    np.testing.assert_allclose(forward, central, rtol=0, atol=1e-7 * np.max(np.abs(central)))
+    # reverse mode: <w, J d> from the cotangent equals the forward-mode projection
+    w = jnp.asarray(rng.normal(size=18))
+    cotangent = jax.jit(jax.grad(lambda p, s: w @ project(p, s), argnums=(0, 1)))(params, drifted)
+    pairing = sum(
+        jnp.vdot(c, d)
+        for c, d in zip(jax.tree.leaves(cotangent), jax.tree.leaves(direction), strict=True)
+    )
+    assert float(pairing) == pytest.approx(float(w @ forward), rel=1e-10)
 
 
 def test_constrained_settle_is_project_then_status_with_the_dense_cholesky_pivot():

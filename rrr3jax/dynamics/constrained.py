@@ -13,17 +13,21 @@ platform, so the mechanism moves through both as the physical one does, the
 working modes and assembly mode changing on the way. Drift is removed after
 every step by projecting positions onto `Phi = 0` (Gauss-Newton) and rates
 onto `Phi_q qdot = 0` in the metric of `M` (kinetic energy is changed least).
+Both the solve and the projection are differentiated implicitly, through the
+equations their results satisfy, not through the steps that compute them.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jax import Array
+from jax.ad_checkpoint import checkpoint_name
 
 from rrr3jax.dynamics import bodies, reduced
 from rrr3jax.dynamics.base import (
@@ -146,9 +150,27 @@ def _block_cholesky(s: Array) -> _BlockCholesky:
     return _BlockCholesky((g0, g1, g2), (l10, l20, l21), jnp.concatenate([d0, d1, d2]))
 
 
-def _block_solve(s: Array, rhs: Array) -> Array:
-    """Solves `s mu = rhs` for an SPD `s` (3, 2, 3, 2) and `rhs` (3, 2)."""
-    return _factor_solve(_block_cholesky(s), rhs)
+@jax.custom_jvp
+def _block_solve(s: Array, rhs: Array) -> tuple[Array, Array]:
+    """`(mu (3, 2), smallest Cholesky pivot)` with `s mu = rhs` for an SPD `s` (3, 2, 3, 2).
+
+    Differentiated implicitly: the tangent of `mu` is one more solve with the same factor,
+    `s dmu = drhs - ds mu`, not the derivative of the factorization's steps. The pivot's
+    tangent is zero.
+    """
+    factor = _block_cholesky(s)
+    return _factor_solve(factor, rhs), jnp.min(factor.pivots)
+
+
+@_block_solve.defjvp
+def _block_solve_jvp(primals, tangents):
+    s, rhs = primals
+    ds, drhs = tangents
+    factor = _block_cholesky(s)
+    mu = _factor_solve(factor, rhs)
+    pivot = jnp.min(factor.pivots)
+    dmu = _factor_solve(factor, drhs - jnp.einsum("cidj,dj->ci", ds, mu))
+    return (mu, pivot), (dmu, jnp.zeros_like(pivot))
 
 
 def _factor_solve(factor: _BlockCholesky, rhs: Array) -> Array:
@@ -161,6 +183,68 @@ def _factor_solve(factor: _BlockCholesky, rhs: Array) -> Array:
     x1 = g1.T @ (y1 - l21.T @ x2)
     x0 = g0.T @ (y0 - l10.T @ x1 - l20.T @ x2)
     return jnp.stack([x0, x1, x2])
+
+
+def _unit_metric(dtype) -> tuple[Array, Array]:
+    """`W = I` as `_gram`'s `(chain_metric (3, 2, 2), platform_metric (3,))`."""
+    return jnp.broadcast_to(jnp.eye(2, dtype=dtype), (3, 2, 2)), jnp.ones(3, dtype)
+
+
+def _settled(
+    iterations: int, params: RobotParams, state: Phase
+) -> tuple[Phase, Array, _Blocks, _BlockCholesky]:
+    """`_settle`'s state and pivot, with the blocks and the factor of `Phi_q M^-1 Phi_q^T`
+    at the settled positions."""
+    q, qdot = state
+    metric = _unit_metric(q.dtype)
+
+    def newton(_, q):
+        blocks = _blocks(params, q)
+        step, _ = _block_solve(_gram(blocks, *metric), bodies.constraints(params, q))
+        return q - _jacobian_transpose_times(blocks, step)
+
+    q = jax.lax.fori_loop(0, iterations, newton, q)
+    q = checkpoint_name(q, "settled_position")
+    blocks = _blocks(params, q)
+    factor = _block_cholesky(_schur(blocks))
+    multipliers = _factor_solve(factor, _jacobian_times(blocks, qdot))
+    qdot = qdot - _inverse_mass_times(blocks, _jacobian_transpose_times(blocks, multipliers))
+    return Phase(q, qdot), jnp.min(factor.pivots), blocks, factor
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _settle(iterations: int, params: RobotParams, state: Phase) -> tuple[Phase, Array]:
+    """`state` (9,) moved onto `Phi = 0` (`iterations` Gauss-Newton steps) and its rates onto
+    `Phi_q qdot = 0` (in the metric of `M`), and the smallest Cholesky pivot of
+    `Phi_q M^-1 Phi_q^T` there.
+
+    Differentiated as the projection it converges to (implicit differentiation): the
+    tangent keeps `Phi` and `Phi_q qdot` at zero, moving along `range(Phi_q^T)` (in the
+    metric of `M` for the rates). Terms in the residuals the step removed (`Phi` and
+    `Phi_q qdot` before it, the integrator's drift) are left out.
+    """
+    return _settled(iterations, params, state)[:2]
+
+
+@_settle.defjvp
+def _settle_jvp(iterations, primals, tangents):
+    params, state = primals
+    dparams, dstate = tangents
+    settled, pivot, blocks, factor = _settled(iterations, params, state)
+    q, qdot = settled
+    # J dq* + Phi_p dp = 0 with dq* - dq in range(J^T)
+    dphi = jax.jvp(bodies.constraints, (params, q), (dparams, dstate.position))[1]
+    gram = _block_cholesky(_gram(blocks, *_unit_metric(q.dtype)))
+    dq = dstate.position - _jacobian_transpose_times(blocks, _factor_solve(gram, dphi))
+    # J dv* + d(J) v* = 0 with M (dv* - dv) in range(J^T)
+    dclosure = jax.jvp(
+        lambda p, q: _jacobian_times(_blocks(p, q), qdot), (params, q), (dparams, dq)
+    )[1]
+    multipliers = _factor_solve(factor, _jacobian_times(blocks, dstate.velocity) + dclosure)
+    dqdot = dstate.velocity - _inverse_mass_times(
+        blocks, _jacobian_transpose_times(blocks, multipliers)
+    )
+    return (settled, pivot), (Phase(dq, dqdot), jnp.zeros_like(pivot))
 
 
 @jax.jit  # traced once for the status of a rollout's first state, steps and samples
@@ -209,7 +293,7 @@ class ConstrainedModel:
                 - 2.0 * alpha * _jacobian_times(blocks, qdot)
                 - beta**2 * bodies.constraints(params, q)
             )
-        multipliers = _block_solve(_schur(blocks), rhs)
+        multipliers, _ = _block_solve(_schur(blocks), rhs)
         return free + _inverse_mass_times(blocks, _jacobian_transpose_times(blocks, multipliers))
 
     def vector_field(self, params: RobotParams, state: Phase, tau: Array) -> Phase:
@@ -234,21 +318,14 @@ class ConstrainedModel:
         return self.settle(params, state)[0]
 
     def settle(self, params: RobotParams, state: Phase) -> tuple[Phase, Array]:
-        q, qdot = state
-        identity = jnp.broadcast_to(jnp.eye(2, dtype=q.dtype), (3, 2, 2))
-        ones = jnp.ones(3, q.dtype)
-
-        def newton(_, q):
-            blocks = _blocks(params, q)
-            step = _block_solve(_gram(blocks, identity, ones), bodies.constraints(params, q))
-            return q - _jacobian_transpose_times(blocks, step)
-
-        q = jax.lax.fori_loop(0, self.projection_iterations, newton, q)
-        blocks = _blocks(params, q)
-        factor = _block_cholesky(_schur(blocks))
-        multipliers = _factor_solve(factor, _jacobian_times(blocks, qdot))
-        qdot = qdot - _inverse_mass_times(blocks, _jacobian_transpose_times(blocks, multipliers))
-        return Phase(q, qdot), self._status_of(jnp.min(factor.pivots))
+        # reverse mode stores the settled positions and recomputes from them what the
+        # tangent needs, not the Newton iterations (faster than storing it all)
+        settle = jax.checkpoint(
+            functools.partial(_settle, self.projection_iterations),
+            policy=jax.checkpoint_policies.save_only_these_names("settled_position"),
+        )
+        settled, pivot = settle(params, state)
+        return settled, self._status_of(pivot)
 
     def status(self, params: RobotParams, state: Phase) -> Array:
         return self._status_of(_min_pivot(_schur(_blocks(params, state.position))))
