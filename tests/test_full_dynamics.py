@@ -544,35 +544,50 @@ def test_constrained_accelerations_satisfy_the_constraints_with_multipliers(regu
         np.testing.assert_allclose(s["phi_q"].T @ multipliers, s["constraint_force"], atol=1e-11)
 
 
-def _dense_accelerations(params, q, qdot, tau):
+def _dense_accelerations(params, q, qdot, tau, baumgarte=(0.0, 0.0)):
     """`qddot` (9,) of the dense 18x18 KKT system, `Phi_q` and its bias by autodiff of the
     constraints, solved by `jnp.linalg.solve` (differentiated by JAX's own rule)."""
 
     def phi_q(q):
         return jax.jacobian(lambda q: bodies.constraints(params, q).ravel())(q)
 
-    bias = jax.jvp(lambda q: phi_q(q) @ qdot, (q,), (qdot,))[1]
-    forces = bodies.applied_forces(params, q, qdot, tau) - bodies.velocity_forces(params, q, qdot)
+    alpha, beta = baumgarte
     jac = phi_q(q)
+    closure = (
+        -jax.jvp(lambda q: phi_q(q) @ qdot, (q,), (qdot,))[1]
+        - 2.0 * alpha * jac @ qdot
+        - beta**2 * bodies.constraints(params, q).ravel()
+    )
+    forces = bodies.applied_forces(params, q, qdot, tau) - bodies.velocity_forces(params, q, qdot)
     kkt = jnp.block([[bodies.mass_matrix(params, q), jac.T], [jac, jnp.zeros((6, 6))]])
-    return jnp.linalg.solve(kkt, jnp.concatenate([forces, -bias]))[:9]
+    return jnp.linalg.solve(kkt, jnp.concatenate([forces, closure]))[:9]
 
 
-def test_constrained_acceleration_derivatives_match_the_dense_kkt_solve(regular):
-    """The block solve's implicit tangent (and its transpose, reverse mode) against the
-    derivative of a dense solve, in every input of one state and in the platform mass."""
+@pytest.mark.parametrize("baumgarte", [(0.0, 0.0), (20.0, 30.0)])
+def test_constrained_accelerations_and_derivatives_match_the_dense_kkt_solve(regular, baumgarte):
+    """The accelerations (with and without Baumgarte terms) and their implicit tangent
+    (forward mode, and its transpose: reverse mode) against a dense solve and its
+    derivative, in every input of one drifted state and in the platform mass."""
     params = _lopsided_params()
     s = regular[0]
+    model = ConstrainedModel(baumgarte=baumgarte)
 
     def ours(platform_mass, q, qdot, tau):
         p = params._replace(inertia=params.inertia._replace(platform_mass=platform_mass))
-        return ConstrainedModel().vector_field(p, Phase(q, qdot), tau).velocity
+        return model.vector_field(p, Phase(q, qdot), tau).velocity
 
     def dense(platform_mass, q, qdot, tau):
         p = params._replace(inertia=params.inertia._replace(platform_mass=platform_mass))
-        return _dense_accelerations(p, q, qdot, tau)
+        return _dense_accelerations(p, q, qdot, tau, baumgarte)
 
-    args = (params.inertia.platform_mass, *(jnp.asarray(s[k]) for k in ("q", "qdot", "tau")))
+    # off the constraint manifold, so that the Baumgarte terms act
+    q = jnp.asarray(s["q"]) + 1e-3 * jnp.arange(9)
+    qdot = jnp.asarray(s["qdot"]) + 1e-2 * jnp.arange(9)
+    args = (params.inertia.platform_mass, q, qdot, jnp.asarray(s["tau"]))
+    expected = jax.jit(dense)(*args)
+    np.testing.assert_allclose(
+        jax.jit(ours)(*args), expected, rtol=0, atol=1e-10 * np.max(np.abs(expected))
+    )
     argnums = tuple(range(4))
     expected = jax.jit(jax.jacfwd(dense, argnums))(*args)
     for derivative in (jax.jacfwd, jax.jacrev):

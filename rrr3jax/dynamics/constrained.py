@@ -13,7 +13,7 @@ platform, so the mechanism moves through both as the physical one does, the
 working modes and assembly mode changing on the way. Drift is removed after
 every step by projecting positions onto `Phi = 0` (Gauss-Newton) and rates
 onto `Phi_q qdot = 0` in the metric of `M` (kinetic energy is changed least).
-Both the solve and the projection are differentiated implicitly, through the
+The accelerations and the projection are differentiated implicitly, through the
 equations their results satisfy, not through the steps that compute them.
 """
 
@@ -99,11 +99,15 @@ def _jacobian_transpose_times(blocks: _Blocks, multipliers: Array) -> Array:
     return _from_chain(chain, jnp.einsum("cik,ci->k", blocks.pose, multipliers))
 
 
+def _block_diagonal_times(chain: Array, platform: Array, v: Array) -> Array:
+    """`W v` (9,) for `W = diag(chain (3, 2, 2), platform (3,))` and `v` (9,)."""
+    chain_part, pose = _by_chain(v)
+    return _from_chain(jnp.einsum("cij,cj->ci", chain, chain_part), platform * pose)
+
+
 def _inverse_mass_times(blocks: _Blocks, f: Array) -> Array:
     """`M^-1 f` (9,) for `f` (9,)."""
-    chain, pose = _by_chain(f)
-    chain = jnp.einsum("cij,cj->ci", blocks.chain_inverse_mass, chain)
-    return _from_chain(chain, blocks.platform_inverse_mass * pose)
+    return _block_diagonal_times(blocks.chain_inverse_mass, blocks.platform_inverse_mass, f)
 
 
 def _gram(blocks: _Blocks, chain_metric: Array, platform_metric: Array) -> Array:
@@ -150,27 +154,9 @@ def _block_cholesky(s: Array) -> _BlockCholesky:
     return _BlockCholesky((g0, g1, g2), (l10, l20, l21), jnp.concatenate([d0, d1, d2]))
 
 
-@jax.custom_jvp
-def _block_solve(s: Array, rhs: Array) -> tuple[Array, Array]:
-    """`(mu (3, 2), smallest Cholesky pivot)` with `s mu = rhs` for an SPD `s` (3, 2, 3, 2).
-
-    Differentiated implicitly: the tangent of `mu` is one more solve with the same factor,
-    `s dmu = drhs - ds mu`, not the derivative of the factorization's steps. The pivot's
-    tangent is zero.
-    """
-    factor = _block_cholesky(s)
-    return _factor_solve(factor, rhs), jnp.min(factor.pivots)
-
-
-@_block_solve.defjvp
-def _block_solve_jvp(primals, tangents):
-    s, rhs = primals
-    ds, drhs = tangents
-    factor = _block_cholesky(s)
-    mu = _factor_solve(factor, rhs)
-    pivot = jnp.min(factor.pivots)
-    dmu = _factor_solve(factor, drhs - jnp.einsum("cidj,dj->ci", ds, mu))
-    return (mu, pivot), (dmu, jnp.zeros_like(pivot))
+def _block_solve(s: Array, rhs: Array) -> Array:
+    """Solves `s mu = rhs` for an SPD `s` (3, 2, 3, 2) and `rhs` (3, 2)."""
+    return _factor_solve(_block_cholesky(s), rhs)
 
 
 def _factor_solve(factor: _BlockCholesky, rhs: Array) -> Array:
@@ -183,6 +169,71 @@ def _factor_solve(factor: _BlockCholesky, rhs: Array) -> Array:
     x1 = g1.T @ (y1 - l21.T @ x2)
     x0 = g0.T @ (y0 - l10.T @ x1 - l20.T @ x2)
     return jnp.stack([x0, x1, x2])
+
+
+def _loads(baumgarte, params, q, qdot, tau) -> tuple[Array, Array]:
+    """The right-hand sides of `M qddot = f + Phi_q^T mu`, `Phi_q qddot = c`: `f = Q - h`
+    (9,) and `c` (3, 2), `-(dPhi_q/dt) qdot` less the Baumgarte terms."""
+    forces = bodies.applied_forces(params, q, qdot, tau) - bodies.velocity_forces(params, q, qdot)
+    closure = -bodies.constraint_bias(params, q, qdot)
+    alpha, beta = baumgarte
+    if alpha or beta:
+        blocks = _blocks(params, q)
+        closure = (
+            closure
+            - 2.0 * alpha * _jacobian_times(blocks, qdot)
+            - beta**2 * bodies.constraints(params, q)
+        )
+    return forces, closure
+
+
+def _kkt_solve(
+    blocks: _Blocks, factor: _BlockCholesky, forces: Array, closure: Array
+) -> tuple[Array, Array]:
+    """`(qddot (9,), mu (3, 2))` with `M qddot = forces + Phi_q^T mu`, `Phi_q qddot = closure`,
+    `factor` that of `Phi_q M^-1 Phi_q^T`."""
+    free = _inverse_mass_times(blocks, forces)
+    multipliers = _factor_solve(factor, closure - _jacobian_times(blocks, free))
+    qddot = free + _inverse_mass_times(blocks, _jacobian_transpose_times(blocks, multipliers))
+    return qddot, multipliers
+
+
+def _solved(baumgarte, params, q, qdot, tau):
+    """`_kkt_solve` of the loads at a state, with its blocks and factor."""
+    blocks = _blocks(params, q)
+    factor = _block_cholesky(_schur(blocks))
+    return *_kkt_solve(blocks, factor, *_loads(baumgarte, params, q, qdot, tau)), blocks, factor
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _accelerations(baumgarte, params: RobotParams, q: Array, qdot: Array, tau: Array) -> Array:
+    """`qddot` (9,) of the constrained equations of motion at `(q, qdot)` (9,) under
+    `tau` (3,), Baumgarte gains `baumgarte` (static).
+
+    Differentiated implicitly, through the equations it satisfies: the tangent solves the
+    same system (same blocks, same factor) with the tangents of their residuals at the
+    solution, `d(f - M qddot + Phi_q^T mu)` and `d(c - Phi_q qddot)`, not the derivative of
+    the inverse mass and of the factorization.
+    """
+    return _solved(baumgarte, params, q, qdot, tau)[0]
+
+
+@_accelerations.defjvp
+def _accelerations_jvp(baumgarte, primals, tangents):
+    qddot, multipliers, blocks, factor = _solved(baumgarte, *primals)
+
+    def residuals(params, q, qdot, tau):
+        forces, closure = _loads(baumgarte, params, q, qdot, tau)
+        at = _blocks(params, q)
+        return (
+            forces
+            - _block_diagonal_times(*bodies.mass_blocks(params, q), qddot)
+            + _jacobian_transpose_times(at, multipliers),
+            closure - _jacobian_times(at, qddot),
+        )
+
+    dforces, dclosure = jax.jvp(residuals, primals, tangents)[1]
+    return qddot, _kkt_solve(blocks, factor, dforces, dclosure)[0]
 
 
 def _unit_metric(dtype) -> tuple[Array, Array]:
@@ -200,7 +251,7 @@ def _settled(
 
     def newton(_, q):
         blocks = _blocks(params, q)
-        step, _ = _block_solve(_gram(blocks, *metric), bodies.constraints(params, q))
+        step = _block_solve(_gram(blocks, *metric), bodies.constraints(params, q))
         return q - _jacobian_transpose_times(blocks, step)
 
     q = jax.lax.fori_loop(0, iterations, newton, q)
@@ -279,26 +330,10 @@ class ConstrainedModel:
         a = reduced.assemble(params, jnp.asarray(pose), jnp.asarray(pose_rate))
         return Phase(a.q, a.qdot)
 
-    def _accelerations(self, params, q, qdot, tau):
-        blocks = _blocks(params, q)
-        free = _inverse_mass_times(
-            blocks,
-            bodies.applied_forces(params, q, qdot, tau) - bodies.velocity_forces(params, q, qdot),
-        )
-        alpha, beta = self.baumgarte
-        rhs = -bodies.constraint_bias(params, q, qdot) - _jacobian_times(blocks, free)
-        if alpha or beta:
-            rhs = (
-                rhs
-                - 2.0 * alpha * _jacobian_times(blocks, qdot)
-                - beta**2 * bodies.constraints(params, q)
-            )
-        multipliers, _ = _block_solve(_schur(blocks), rhs)
-        return free + _inverse_mass_times(blocks, _jacobian_transpose_times(blocks, multipliers))
-
     def vector_field(self, params: RobotParams, state: Phase, tau: Array) -> Phase:
         return Phase(
-            state.velocity, self._accelerations(params, state.position, state.velocity, tau)
+            state.velocity,
+            _accelerations(self.baumgarte, params, state.position, state.velocity, tau),
         )
 
     def observe(self, params: RobotParams, state: Phase) -> Observation:
