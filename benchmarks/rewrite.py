@@ -5,7 +5,8 @@ XLA's CPU backend runs every batched `dot_general` (what `@`, `jnp.dot` and
 2x2 and 3x3 blocks of the robot, vmapped to (B, 3, 2, 3), that is far slower
 than an elementwise loop, and a dot also ends the surrounding fusion.
 `without_dots(f)` traces `f` to a jaxpr and evaluates it with every
-`dot_general` (in nested jaxprs too: scan, while, cond, pjit) replaced by a
+`dot_general` (in nested jaxprs too: scan, while, cond, pjit; custom derivatives
+and checkpoints evaluated in line, their rules dropped) replaced by a
 broadcast multiply and a sum over the contracted axes, which XLA fuses with
 their neighbours. The result is the same function (to rounding), so measuring
 it against `f` measures what writing the small products by hand in
@@ -46,6 +47,10 @@ def _rewrite_param(value):
     return value
 
 
+# Evaluated in line, their rules dropped: the rewritten function is run, not differentiated.
+_INLINED = ("custom_jvp_call", "custom_vjp_call", "remat2", "checkpoint")
+
+
 def _evaluate(jaxpr: core.Jaxpr, consts, *args):
     env = {}
 
@@ -60,6 +65,12 @@ def _evaluate(jaxpr: core.Jaxpr, consts, *args):
         invals = [read(v) for v in eqn.invars]
         if eqn.primitive is lax.dot_general_p:
             outvals = [_dot_as_sum(*invals, **eqn.params)]
+        elif eqn.primitive.name in _INLINED:
+            body = eqn.params.get("call_jaxpr", eqn.params.get("jaxpr"))
+            if isinstance(body, core.ClosedJaxpr):
+                outvals = _evaluate(body.jaxpr, body.consts, *invals)
+            else:
+                outvals = _evaluate(body, [], *invals)
         else:
             params = {k: _rewrite_param(v) for k, v in eqn.params.items()}
             outvals = eqn.primitive.bind(*invals, **params)
