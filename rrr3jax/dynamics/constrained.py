@@ -77,6 +77,22 @@ def _blocks(params: RobotParams, q: Array) -> _Blocks:
     )
 
 
+def _matvec(a: Array, v: Array) -> Array:
+    """`a @ v` for `a` (..., m, n) and `v` (..., n), as a multiply and a sum.
+
+    The products with a vector are written so: XLA's CPU backend runs each `dot` as a
+    kernel of its own, where it fuses the elementwise form with its neighbours. The
+    matrix products that build and factor the Schur complement stay dots: written so,
+    XLA copied them into their many consumers and the B = 1024 rollout ran half as fast.
+    """
+    return jnp.sum(a * v[..., None, :], -1)
+
+
+def _rmatvec(a: Array, v: Array) -> Array:
+    """`a^T @ v` for `a` (..., m, n) and `v` (..., m), as a multiply and a sum."""
+    return jnp.sum(a * v[..., :, None], -2)
+
+
 def _by_chain(v: Array) -> tuple[Array, Array]:
     """`v` (9,) -> per-chain pairs `(v_theta_i, v_psi_i)` (3, 2) and the pose part (3,)."""
     return jnp.stack([v[:3], v[3:6]], -1), v[6:]
@@ -90,19 +106,19 @@ def _from_chain(chain: Array, pose: Array) -> Array:
 def _jacobian_times(blocks: _Blocks, v: Array) -> Array:
     """`Phi_q v` (3, 2) for `v` (9,)."""
     chain, pose = _by_chain(v)
-    return jnp.einsum("cij,cj->ci", blocks.chain, chain) + blocks.pose @ pose
+    return _matvec(blocks.chain, chain) + _matvec(blocks.pose, pose)
 
 
 def _jacobian_transpose_times(blocks: _Blocks, multipliers: Array) -> Array:
     """`Phi_q^T mu` (9,) for `mu` (3, 2)."""
-    chain = jnp.einsum("cij,ci->cj", blocks.chain, multipliers)
-    return _from_chain(chain, jnp.einsum("cik,ci->k", blocks.pose, multipliers))
+    pose = jnp.sum(_rmatvec(blocks.pose, multipliers), 0)
+    return _from_chain(_rmatvec(blocks.chain, multipliers), pose)
 
 
 def _block_diagonal_times(chain: Array, platform: Array, v: Array) -> Array:
     """`W v` (9,) for `W = diag(chain (3, 2, 2), platform (3,))` and `v` (9,)."""
     chain_part, pose = _by_chain(v)
-    return _from_chain(jnp.einsum("cij,cj->ci", chain, chain_part), platform * pose)
+    return _from_chain(_matvec(chain, chain_part), platform * pose)
 
 
 def _inverse_mass_times(blocks: _Blocks, f: Array) -> Array:
@@ -162,12 +178,12 @@ def _block_solve(s: Array, rhs: Array) -> Array:
 def _factor_solve(factor: _BlockCholesky, rhs: Array) -> Array:
     """Solves `L L^T mu = rhs` (3, 2) with the block Cholesky factor `L` of `s`."""
     (g0, g1, g2), (l10, l20, l21), _ = factor
-    y0 = g0 @ rhs[0]
-    y1 = g1 @ (rhs[1] - l10 @ y0)
-    y2 = g2 @ (rhs[2] - l20 @ y0 - l21 @ y1)
-    x2 = g2.T @ y2
-    x1 = g1.T @ (y1 - l21.T @ x2)
-    x0 = g0.T @ (y0 - l10.T @ x1 - l20.T @ x2)
+    y0 = _matvec(g0, rhs[0])
+    y1 = _matvec(g1, rhs[1] - _matvec(l10, y0))
+    y2 = _matvec(g2, rhs[2] - _matvec(l20, y0) - _matvec(l21, y1))
+    x2 = _rmatvec(g2, y2)
+    x1 = _rmatvec(g1, y1 - _rmatvec(l21, x2))
+    x0 = _rmatvec(g0, y0 - _rmatvec(l10, x1) - _rmatvec(l20, x2))
     return jnp.stack([x0, x1, x2])
 
 
