@@ -257,6 +257,14 @@ def _unit_metric(dtype) -> tuple[Array, Array]:
     return jnp.broadcast_to(jnp.eye(2, dtype=dtype), (3, 2, 2)), jnp.ones(3, dtype)
 
 
+def _rate_correction(blocks: _Blocks, factor: _BlockCholesky, v: Array, violation: Array) -> Array:
+    """`v - M^-1 Phi_q^T mu` (9,) with `Phi_q M^-1 Phi_q^T mu = violation` (3, 2), `factor`
+    that of `Phi_q M^-1 Phi_q^T`: the change of `v` smallest in the metric of `M` that
+    removes `violation` from `Phi_q v`."""
+    multipliers = _factor_solve(factor, violation)
+    return v - _inverse_mass_times(blocks, _jacobian_transpose_times(blocks, multipliers))
+
+
 def _settled(
     iterations: int, params: RobotParams, state: Phase
 ) -> tuple[Phase, Array, _Blocks, _BlockCholesky]:
@@ -274,8 +282,7 @@ def _settled(
     q = checkpoint_name(q, "settled_position")
     blocks = _blocks(params, q)
     factor = _block_cholesky(_schur(blocks))
-    multipliers = _factor_solve(factor, _jacobian_times(blocks, qdot))
-    qdot = qdot - _inverse_mass_times(blocks, _jacobian_transpose_times(blocks, multipliers))
+    qdot = _rate_correction(blocks, factor, qdot, _jacobian_times(blocks, qdot))
     return Phase(q, qdot), jnp.min(factor.pivots), blocks, factor
 
 
@@ -307,10 +314,8 @@ def _settle_jvp(iterations, primals, tangents):
     dclosure = jax.jvp(
         lambda p, q: _jacobian_times(_blocks(p, q), qdot), (params, q), (dparams, dq)
     )[1]
-    multipliers = _factor_solve(factor, _jacobian_times(blocks, dstate.velocity) + dclosure)
-    dqdot = dstate.velocity - _inverse_mass_times(
-        blocks, _jacobian_transpose_times(blocks, multipliers)
-    )
+    violation = _jacobian_times(blocks, dstate.velocity) + dclosure
+    dqdot = _rate_correction(blocks, factor, dstate.velocity, violation)
     return (settled, pivot), (Phase(dq, dqdot), jnp.zeros_like(pivot))
 
 
