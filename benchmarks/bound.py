@@ -14,7 +14,7 @@
   the batch-1024 rollout's loop body.
 - `parts`: the step with and without its checks (`steps.PARTS`), timed at batch 1024.
 - `prototypes`: measured effect of candidate optimizations, each against its
-  baseline in the same process: `ConstrainedModel(projection_iterations=1, 0)`,
+  baseline in the same process: `ConstrainedModel(projection_iterations=1, 3)`,
   and rollout with every `dot_general` rewritten as multiply-and-sum (`rewrite.py`).
 """
 
@@ -189,7 +189,7 @@ def parts_and_prototypes(quick: bool) -> dict:
                 flush=True,
             )
     args = ours.batched_arguments("task", "float64", PART_BATCH)[2:8]
-    for iterations in (1, 0):
+    for iterations in (1, 3):
         model = ConstrainedModel(projection_iterations=iterations)
         cargs = ours.batched_arguments("constrained", "float64", PART_BATCH)[2:8]
         results[f"constrained.projection_iterations={iterations}"] = _time_batched(

@@ -673,7 +673,8 @@ def test_constrained_projection_tangent_matches_central_differences_of_its_itera
     of the Gauss-Newton iterations themselves, from a drifted state of the lopsided robot,
     in a random direction of the state, of the link lengths, the base and the inertias.
     The tangent leaves out terms in the residuals the projection removes: their share is
-    linear in the drift (4e-10 of the tangent at a drift of 1e-9, 4e-8 at 1e-7, 4e-6 at 1e-5)."""
+    linear in the drift (1.6e-9 of the tangent at a drift of 1e-9, 1.6e-7 at 1e-7, 1.6e-5
+    at 1e-5; a step of RK4 at dt = 1 ms drifts by about 4e-14)."""
     params, model = _lopsided_params(), ConstrainedModel()
     start = model.initial_state(params, jnp.asarray(home_pose()) + 0.02, jnp.ones(3))
     rng = np.random.default_rng(3)
@@ -704,7 +705,7 @@ def test_constrained_projection_tangent_matches_central_differences_of_its_itera
     ]
     central = (jax.jit(project)(*shifted[0]) - jax.jit(project)(*shifted[1])) / (2 * h)
     forward = jax.jit(lambda: jax.jvp(project, (params, drifted), direction)[1])()
-    np.testing.assert_allclose(forward, central, rtol=0, atol=1e-7 * np.max(np.abs(central)))
+    np.testing.assert_allclose(forward, central, rtol=0, atol=4e-7 * np.max(np.abs(central)))
     # reverse mode: <w, J d> from the cotangent equals the forward-mode projection
     w = jnp.asarray(rng.normal(size=18))
     cotangent = jax.jit(jax.grad(lambda p, s: w @ project(p, s), argnums=(0, 1)))(params, drifted)
@@ -736,3 +737,9 @@ def test_constrained_settle_is_project_then_status_with_the_dense_cholesky_pivot
         strict = dataclasses.replace(model, pivot_threshold=float(threshold))
         assert int(strict.settle(params, drifted)[1]) == expected
         assert int(strict.status(params, settled)) == expected
+
+
+@pytest.mark.parametrize("iterations", [0, 1.5])
+def test_constrained_model_rejects_projection_iterations_other_than_a_positive_integer(iterations):
+    with pytest.raises(ValueError, match=rf"projection_iterations={iterations}: give an integer"):
+        ConstrainedModel(projection_iterations=iterations)

@@ -12,7 +12,8 @@ type I singularities of a chain and through type II singularities of the
 platform, so the mechanism moves through both as the physical one does, the
 working modes and assembly mode changing on the way. Drift is removed after
 every step by projecting positions onto `Phi = 0` (Gauss-Newton) and rates
-onto `Phi_q qdot = 0` in the metric of `M` (kinetic energy is changed least).
+onto `Phi_q qdot = 0`, both in the metric of `M` (kinetic energy is changed
+least), with the same factor of the Schur complement.
 The accelerations and the projection are differentiated implicitly, through the
 equations their results satisfy, not through the steps that compute them.
 """
@@ -126,18 +127,13 @@ def _inverse_mass_times(blocks: _Blocks, f: Array) -> Array:
     return _block_diagonal_times(blocks.chain_inverse_mass, blocks.platform_inverse_mass, f)
 
 
-def _gram(blocks: _Blocks, chain_metric: Array, platform_metric: Array) -> Array:
-    """`Phi_q W Phi_q^T` (3, 2, 3, 2) for `W = diag(chain_metric (3, 2, 2), platform_metric (3,))`:
-    chain blocks on the diagonal only, the platform coupling every pair of chains."""
-    diagonal = jnp.einsum("cia,cab,cjb->cij", blocks.chain, chain_metric, blocks.chain)
-    coupling = jnp.einsum("cik,k,djk->cidj", blocks.pose, platform_metric, blocks.pose)
+def _schur(blocks: _Blocks) -> Array:
+    """`Phi_q M^-1 Phi_q^T` (3, 2, 3, 2): chain blocks on the diagonal only, the platform
+    coupling every pair of chains."""
+    diagonal = jnp.einsum("cia,cab,cjb->cij", blocks.chain, blocks.chain_inverse_mass, blocks.chain)
+    coupling = jnp.einsum("cik,k,djk->cidj", blocks.pose, blocks.platform_inverse_mass, blocks.pose)
     eye = jnp.eye(3, dtype=diagonal.dtype)
     return coupling + eye[:, None, :, None] * diagonal[:, :, None, :]
-
-
-def _schur(blocks: _Blocks) -> Array:
-    """`Phi_q M^-1 Phi_q^T` (3, 2, 3, 2)."""
-    return _gram(blocks, blocks.chain_inverse_mass, blocks.platform_inverse_mass)
 
 
 def _inverse_cholesky2(a: Array) -> tuple[Array, Array]:
@@ -168,11 +164,6 @@ def _block_cholesky(s: Array) -> _BlockCholesky:
     l21 = (s[2, :, 1] - l20 @ l10.T) @ g1.T
     g2, d2 = _inverse_cholesky2(s[2, :, 2] - l20 @ l20.T - l21 @ l21.T)
     return _BlockCholesky((g0, g1, g2), (l10, l20, l21), jnp.concatenate([d0, d1, d2]))
-
-
-def _block_solve(s: Array, rhs: Array) -> Array:
-    """Solves `s mu = rhs` for an SPD `s` (3, 2, 3, 2) and `rhs` (3, 2)."""
-    return _factor_solve(_block_cholesky(s), rhs)
 
 
 def _factor_solve(factor: _BlockCholesky, rhs: Array) -> Array:
@@ -252,70 +243,65 @@ def _accelerations_jvp(baumgarte, primals, tangents):
     return qddot, _kkt_solve(blocks, factor, dforces, dclosure)[0]
 
 
-def _unit_metric(dtype) -> tuple[Array, Array]:
-    """`W = I` as `_gram`'s `(chain_metric (3, 2, 2), platform_metric (3,))`."""
-    return jnp.broadcast_to(jnp.eye(2, dtype=dtype), (3, 2, 2)), jnp.ones(3, dtype)
-
-
-def _rate_correction(blocks: _Blocks, factor: _BlockCholesky, v: Array, violation: Array) -> Array:
+def _corrected(blocks: _Blocks, factor: _BlockCholesky, v: Array, violation: Array) -> Array:
     """`v - M^-1 Phi_q^T mu` (9,) with `Phi_q M^-1 Phi_q^T mu = violation` (3, 2), `factor`
     that of `Phi_q M^-1 Phi_q^T`: the change of `v` smallest in the metric of `M` that
-    removes `violation` from `Phi_q v`."""
+    removes `violation` from `Phi_q v` (a Gauss-Newton step for `v = q`, `violation = Phi`)."""
     multipliers = _factor_solve(factor, violation)
     return v - _inverse_mass_times(blocks, _jacobian_transpose_times(blocks, multipliers))
 
 
-def _settled(
-    iterations: int, params: RobotParams, state: Phase
-) -> tuple[Phase, Array, _Blocks, _BlockCholesky]:
-    """`_settle`'s state and pivot, with the blocks and the factor of `Phi_q M^-1 Phi_q^T`
-    at the settled positions."""
-    q, qdot = state
-    metric = _unit_metric(q.dtype)
+def _settled(iterations: int, params: RobotParams, state: Phase) -> tuple[Phase, Array]:
+    """`_settle`: each iteration factors `Phi_q M^-1 Phi_q^T` once, at its positions, and
+    with that factor takes the Gauss-Newton step of the positions and projects the rates."""
 
-    def newton(_, q):
+    def iteration(_, carry):
+        q, qdot, _ = carry
         blocks = _blocks(params, q)
-        step = _block_solve(_gram(blocks, *metric), bodies.constraints(params, q))
-        return q - _jacobian_transpose_times(blocks, step)
+        factor = _block_cholesky(_schur(blocks))
+        violations = jnp.stack([bodies.constraints(params, q), _jacobian_times(blocks, qdot)])
+        q, qdot = jax.vmap(functools.partial(_corrected, blocks, factor))(
+            jnp.stack([q, qdot]), violations
+        )
+        return q, qdot, jnp.min(factor.pivots)
 
-    q = jax.lax.fori_loop(0, iterations, newton, q)
-    q = checkpoint_name(q, "settled_position")
-    blocks = _blocks(params, q)
-    factor = _block_cholesky(_schur(blocks))
-    qdot = _rate_correction(blocks, factor, qdot, _jacobian_times(blocks, qdot))
-    return Phase(q, qdot), jnp.min(factor.pivots), blocks, factor
+    q, qdot = state
+    q, qdot, pivot = jax.lax.fori_loop(0, iterations, iteration, (q, qdot, jnp.zeros((), q.dtype)))
+    return jax.tree.map(lambda x: checkpoint_name(x, "settled_state"), Phase(q, qdot)), pivot
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
 def _settle(iterations: int, params: RobotParams, state: Phase) -> tuple[Phase, Array]:
-    """`state` (9,) moved onto `Phi = 0` (`iterations` Gauss-Newton steps) and its rates onto
-    `Phi_q qdot = 0` (in the metric of `M`), and the smallest Cholesky pivot of
-    `Phi_q M^-1 Phi_q^T` there.
+    """`state` (9,) moved onto `Phi = 0` and its rates onto `Phi_q qdot = 0`, both in the
+    metric of `M` (`iterations` >= 1 Gauss-Newton steps; the rates are projected at the
+    positions before the last, which the steps before it have converged), and the smallest
+    Cholesky pivot of `Phi_q M^-1 Phi_q^T` there.
 
     Differentiated as the projection it converges to (implicit differentiation): the
-    tangent keeps `Phi` and `Phi_q qdot` at zero, moving along `range(Phi_q^T)` (in the
-    metric of `M` for the rates). Terms in the residuals the step removed (`Phi` and
-    `Phi_q qdot` before it, the integrator's drift) are left out.
+    tangent keeps `Phi` and `Phi_q qdot` at zero, moving along `range(M^-1 Phi_q^T)`. Terms
+    in the residuals the step removed (`Phi` and `Phi_q qdot` before it, the integrator's
+    drift) are left out.
     """
-    return _settled(iterations, params, state)[:2]
+    return _settled(iterations, params, state)
 
 
 @_settle.defjvp
 def _settle_jvp(iterations, primals, tangents):
     params, state = primals
     dparams, dstate = tangents
-    settled, pivot, blocks, factor = _settled(iterations, params, state)
+    settled, pivot = _settled(iterations, params, state)
     q, qdot = settled
-    # J dq* + Phi_p dp = 0 with dq* - dq in range(J^T)
+    blocks = _blocks(params, q)
+    factor = _block_cholesky(_schur(blocks))
+    # J dq* + Phi_p dp = 0 with M (dq* - dq) in range(J^T)
     dphi = jax.jvp(bodies.constraints, (params, q), (dparams, dstate.position))[1]
-    gram = _block_cholesky(_gram(blocks, *_unit_metric(q.dtype)))
-    dq = dstate.position - _jacobian_transpose_times(blocks, _factor_solve(gram, dphi))
+    dq = _corrected(blocks, factor, dstate.position, dphi)
     # J dv* + d(J) v* = 0 with M (dv* - dv) in range(J^T)
     dclosure = jax.jvp(
         lambda p, q: _jacobian_times(_blocks(p, q), qdot), (params, q), (dparams, dq)
     )[1]
     violation = _jacobian_times(blocks, dstate.velocity) + dclosure
-    dqdot = _rate_correction(blocks, factor, dstate.velocity, violation)
+    dqdot = _corrected(blocks, factor, dstate.velocity, violation)
     return (settled, pivot), (Phase(dq, dqdot), jnp.zeros_like(pivot))
 
 
@@ -333,7 +319,7 @@ class ConstrainedModel:
     Attributes:
       baumgarte: `(alpha, beta)` stabilization gains [1/s] (static); 0 leaves drift to
         the projection after each step.
-      projection_iterations: Gauss-Newton iterations of the position projection (static).
+      projection_iterations: Gauss-Newton iterations of the projection (static, >= 1).
       pivot_threshold: smallest Cholesky pivot of `Phi_q M^-1 Phi_q^T` below which the
         state is reported `CONSTRAINT_SINGULAR` (static).
       stage_loop: whether a multi-stage integrator loops over one compiled copy of the
@@ -346,6 +332,13 @@ class ConstrainedModel:
     projection_iterations: int = dataclasses.field(default=2, metadata=dict(static=True))
     pivot_threshold: float = dataclasses.field(default=1e-9, metadata=dict(static=True))
     stage_loop: bool = dataclasses.field(default=True, metadata=dict(static=True))
+
+    def __post_init__(self):
+        if not (isinstance(self.projection_iterations, int) and self.projection_iterations >= 1):
+            raise ValueError(
+                f"projection_iterations={self.projection_iterations!r}: give an integer >= 1 "
+                "(each iteration factors the Schur complement the status is read from)"
+            )
 
     def initial_state(self, params: RobotParams, pose: Array, pose_rate: Array) -> Phase:
         a = reduced.assemble(params, jnp.asarray(pose), jnp.asarray(pose_rate))
@@ -374,11 +367,11 @@ class ConstrainedModel:
         return self.settle(params, state)[0]
 
     def settle(self, params: RobotParams, state: Phase) -> tuple[Phase, Array]:
-        # reverse mode stores the settled positions and recomputes from them what the
-        # tangent needs, not the Newton iterations (faster than storing it all)
+        # reverse mode stores the settled state and recomputes from it what the tangent
+        # needs, not the Gauss-Newton iterations (faster than storing it all)
         settle = jax.checkpoint(
             functools.partial(_settle, self.projection_iterations),
-            policy=jax.checkpoint_policies.save_only_these_names("settled_position"),
+            policy=jax.checkpoint_policies.save_only_these_names("settled_state"),
         )
         settled, pivot = settle(params, state)
         return settled, self._status_of(pivot)
