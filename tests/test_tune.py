@@ -274,7 +274,8 @@ def test_gains_are_positive_for_any_variables(positivity):
 
 def test_gradient_is_finite_through_singularities():
     # weak gains on the full model: the robot falls through a type I singularity
-    # (chain 2, t = 0.397 s; margin 5e-5 at a sample) and a type II one (0.447 s)
+    # (chain 2 changes its working mode at t = 0.397 s) and a type II one (its assembly
+    # mode changes at 0.447 s)
     problem = problem_of(
         {"kind": "full", "formulation": "constrained"},
         dict(kind="pd", kp=0.17, kd=0.1),
@@ -300,8 +301,8 @@ def test_gradient_is_finite_through_singularities():
     )
     (value, (_, trajectories)), grad = run(z)
     assert np.all(np.asarray(trajectories.status) == 0)
-    assert float(jnp.min(trajectories.type_i_margin)) < 1e-3
-    assert float(jnp.min(trajectories.type_ii_margin)) < 1e-2
+    modes, assembly = np.asarray(trajectories.working_modes[0]), trajectories.assembly_sign[0]
+    assert np.any(modes[-1] != modes[0]) and float(assembly[-1]) == -float(assembly[0])
     flat = np.concatenate([np.asarray(grad["kp"]), np.asarray(grad["kd"])])
     assert np.isfinite(float(value)) and np.all(np.isfinite(flat)) and np.any(flat != 0)
 
