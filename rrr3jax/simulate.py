@@ -261,8 +261,20 @@ def rollout(
     return Trajectory(**samples, final_state=final)
 
 
+COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+"""XLA options of the rollout programs (`simulate`, `simulate_batch`, `sweep`'s): on the CPU,
+XLA's older loop emitters, not its MLIR fusion emitters (other backends ignore the option).
+With them the B = 1024 rollout of this project's 2-core CPU (3 alternated pairs of
+processes, jax 0.10.2) compiled in 2.9 s against 4.1 s and ran 1.02e6 robot-steps in 5.0 s
+against 5.9 s (constrained model), 2.4 s against 3.0 s and 2.0 s against 2.3 s (task
+model); the paper model's compile and run did not move beyond the noise. A function that
+calls `rollout` inside its own `jax.jit` can pass `compiler_options=COMPILER_OPTIONS`."""
+
+
 simulate = jax.jit(
-    rollout, static_argnames=("num_steps", "save_every", "integrator", "control", "checkpoint")
+    rollout,
+    static_argnames=("num_steps", "save_every", "integrator", "control", "checkpoint"),
+    compiler_options=COMPILER_OPTIONS,
 )
 simulate.__doc__ = "Jitted `rollout`: " + (rollout.__doc__ or "")
 
@@ -322,6 +334,7 @@ def rollout_batch(
 @functools.partial(
     jax.jit,
     static_argnames=("num_steps", "save_every", "integrator", "control", "chunk_size", "mesh"),
+    compiler_options=COMPILER_OPTIONS,
 )
 def simulate_batch(
     model,

@@ -53,7 +53,7 @@ from rrr3jax.batches import Batch
 from rrr3jax.leaves import JOINT_LEAVES, Leaf, refresh_reference, resolve, set_leaf
 from rrr3jax.metrics import METRIC_NAMES, response_metrics
 from rrr3jax.problem import Problem
-from rrr3jax.simulate import DEFAULT_CHUNK, Trajectory, rollout
+from rrr3jax.simulate import COMPILER_OPTIONS, DEFAULT_CHUNK, Trajectory, rollout
 
 # Peak memory of one element over the size of its saved trajectory: the scan's
 # stacked states and the per-sample diagnostics are a few times the samples.
@@ -399,6 +399,7 @@ def sweep(
                 per_device,
                 in_shardings=(tuple(split if b else replicated for b in _BATCHED), replicated),
                 out_shardings=replicated if jax.process_count() > 1 else split,
+                compiler_options=COMPILER_OPTIONS,
             )
             compiled = program.lower(first, flag).compile()
         _COMPILED[key] = compiled
