@@ -149,7 +149,7 @@ def rollout(
     recompute the step from it (`jax.checkpoint` on each step). Without it, a model with
     `stage_loop` still stores only each integrator stage's input (see
     `integrators.chained_stages`; the constrained model's `settle` stores its settled
-    positions, see `ConstrainedModel.settle`). With several saved
+    state, see `ConstrainedModel.settle`). With several saved
     samples it also keeps only one state per saved sample and recomputes the
     `save_every` steps between them (`jax.checkpoint` on each block): memory then
     grows with the saved samples plus `save_every`, not the steps, for one more
@@ -263,7 +263,8 @@ def rollout(
 
 COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 """XLA options of the rollout programs (`simulate`, `simulate_batch`, `sweep`'s): on the CPU,
-XLA's older loop emitters, not its MLIR fusion emitters (other backends ignore the option).
+XLA's older loop emitters, not its MLIR fusion emitters (an `xla_cpu_` option, which XLA's
+GPU compiler does not read; not run on a GPU here).
 With them the B = 1024 rollout of this project's 2-core CPU (3 alternated pairs of
 processes, jax 0.10.2) compiled in 2.9 s against 4.1 s and ran 1.02e6 robot-steps in 5.0 s
 against 5.9 s (constrained model), 2.4 s against 3.0 s and 2.0 s against 2.3 s (task

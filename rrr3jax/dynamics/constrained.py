@@ -274,8 +274,8 @@ def _settled(iterations: int, params: RobotParams, state: Phase) -> tuple[Phase,
 def _settle(iterations: int, params: RobotParams, state: Phase) -> tuple[Phase, Array]:
     """`state` (9,) moved onto `Phi = 0` and its rates onto `Phi_q qdot = 0`, both in the
     metric of `M` (`iterations` >= 1 Gauss-Newton steps; the rates are projected at the
-    positions before the last, which the steps before it have converged), and the smallest
-    Cholesky pivot of `Phi_q M^-1 Phi_q^T` there.
+    positions before the last step, which the steps before it have converged), and the
+    smallest Cholesky pivot of `Phi_q M^-1 Phi_q^T` at those positions.
 
     Differentiated as the projection it converges to (implicit differentiation): the
     tangent keeps `Phi` and `Phi_q qdot` at zero, moving along `range(M^-1 Phi_q^T)`. Terms
