@@ -8,6 +8,7 @@ from pathlib import Path
 
 import jax.numpy as jnp
 
+from rrr3jax import robots
 from rrr3jax.params import RobotParams, make_params
 
 REPO = Path(__file__).resolve().parents[1]
@@ -16,19 +17,14 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def canonical_path() -> Path:
-    """Path of `canonical-1.toml` (the shared folder beside the checkout, or inside it)."""
-    for candidate in (REPO.parent / "shared", REPO / "shared"):
-        path = candidate / "configs" / "canonical-1.toml"
-        if path.exists():
-            return path
-    raise FileNotFoundError("canonical-1.toml not found beside or inside the repository")
+    """Path of the packaged `canonical-1.toml`."""
+    return robots.path("canonical-1")
 
 
 @functools.cache
 def canonical_data() -> dict:
     """The parsed canonical-1 TOML."""
-    with canonical_path().open("rb") as f:
-        return tomllib.load(f)
+    return tomllib.loads(robots.text("canonical-1"))
 
 
 def canonical_params() -> RobotParams:

@@ -37,7 +37,7 @@ platform columns keep `Phi_q` full rank (the missing row is row i of `Jx`), as
 long as several chains do not degenerate together with `Jx`. Type II (parallel)
 singularities are no singularity of this DAE either, since the links carry mass.
 
-Conventions are those of `shared/REFERENCE_ROBOT.md`: pose `X = (x, y, phi)`
+Conventions are those of the documentation (Concepts, conventions and units): pose `X = (x, y, phi)`
 ordered linear part first, elbow sign `+1` where `cross(C_i - A_i, B_i - A_i) > 0`
 (that is where `sin(elbow_i) < 0`), `V = -sum m g . r_com`.
 """

@@ -11,10 +11,11 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import canonical_path
 
 from rrr3jax.config import ConfigError, config_from_dict, config_to_dict, load_config
 
-CANONICAL = Path(__file__).resolve().parents[2] / "shared/configs/canonical-1.toml"
+CANONICAL = canonical_path()
 DATA = Path(__file__).resolve().parent / "data"
 DELETE = object()
 

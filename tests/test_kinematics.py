@@ -220,7 +220,7 @@ def test_velocity_kinematics_match_autodiff_of_ik(u, mode_index, pose_velocity):
 
 
 def test_canonical_home_jacobians():
-    """REFERENCE_ROBOT.md: at home, `Jq = -0.39509 I` and `det Jx = 0.684`."""
+    """canonical-1 as documented: at home, `Jq = -0.39509 I` and `det Jx = 0.684`."""
     result = at_rest(canonical_geometry(), home_pose())
     np.testing.assert_allclose(result["jacobian_q"], -0.39509 * np.eye(3), rtol=0, atol=1e-5)
     assert abs(float(result["measures"].det_jx) - 0.684) <= 1e-3

@@ -14,38 +14,25 @@ to about 1e-12 m without any stabilization.
 import dataclasses
 import itertools
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
 import reference_model as reference
+from helpers import canonical_path
 
 FREE_FALL_TYPE_I_TIME = 0.379386  # chain 2 stretched [s]
 FREE_FALL_TYPE_II_TIME = 0.423106  # [s]
 EVENT_TIME_TOLERANCE = 1e-6  # [s]: the events are located far better; this allows other BLAS
 
 
-def _canonical_path() -> Path:
-    root = Path(__file__).resolve().parents[1]
-    candidates = [
-        root / "configs" / "canonical-1.toml",
-        root / "shared" / "configs" / "canonical-1.toml",
-        root.parent / "shared" / "configs" / "canonical-1.toml",
-    ]
-    for path in candidates:
-        if path.exists():
-            return path
-    pytest.fail(f"canonical-1.toml not found; looked in {[str(p) for p in candidates]}")
-
-
 @pytest.fixture(scope="module")
 def robot():
-    return reference.ReferenceRobot.from_toml(_canonical_path())
+    return reference.ReferenceRobot.from_toml(canonical_path())
 
 
 @pytest.fixture(scope="module")
 def home(robot):
-    pose, pose_rate = reference.read_initial_state(_canonical_path())
+    pose, pose_rate = reference.read_initial_state(canonical_path())
     q0 = reference.assemble(robot, pose)
     return q0, reference.velocities(robot, q0, pose_rate)
 
@@ -74,7 +61,7 @@ def test_from_toml_reads_canonical_1_with_rod_defaults(robot):
 
 
 def test_from_toml_optional_inertia_keys_override_defaults(tmp_path):
-    text = _canonical_path().read_text()
+    text = canonical_path().read_text()
     assert "proximal_com" not in tomllib.loads(text)["inertia"]
     extra = (
         "proximal_com = [0.3, 0.4, 0.5]\ndistal_com = 0.6\n"
@@ -90,7 +77,7 @@ def test_from_toml_optional_inertia_keys_override_defaults(tmp_path):
 
 
 def test_home_matches_the_documented_jacobians(robot, home):
-    # shared/REFERENCE_ROBOT.md: Jq = -0.39509 I and det Jx = 0.684 at home.
+    # canonical-1 as documented (docs, Concepts): Jq = -0.39509 I and det Jx = 0.684 at home.
     q0, qd0 = home
     jq, jx = reference.reciprocal_jacobians(robot, q0)
     np.testing.assert_allclose(jq, -0.39509, atol=1e-5)
@@ -115,7 +102,7 @@ def test_assemble_rejects_unreachable_pose(robot):
 
 def test_velocities_keep_loops_closed_and_match_reciprocal_screws(robot):
     # Phi_q qd = 0 in the relative coordinates, against Jx Xdot = Jq thetadot
-    # of shared/REFERENCE_ROBOT.md: two derivations of the same kinematics.
+    # of the documented conventions: two derivations of the same kinematics.
     rng = np.random.default_rng(0)
     for modes in itertools.product([1, -1], repeat=3):
         q = reference.assemble(robot, [0.74, 0.42, -0.1], modes)

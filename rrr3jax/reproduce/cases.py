@@ -7,12 +7,12 @@ import csv
 import dataclasses
 import time
 import tomllib
-from importlib import resources
 from pathlib import Path
 
 import jax
 import numpy as np
 
+from rrr3jax import robots
 from rrr3jax.config import Config, config_from_dict
 from rrr3jax.reproduce.claims import PAPER_KD, PAPER_KP, STEP, StepSummary, summarize
 
@@ -22,8 +22,7 @@ LONG_HORIZON = 45.0  # [s] long enough to see the printed gains settle (or not)
 
 def canonical_data() -> dict:
     """The canonical-1 config shipped with the package, parsed."""
-    text = resources.files("rrr3jax").joinpath("data/canonical-1.toml").read_text()
-    return tomllib.loads(text)
+    return tomllib.loads(robots.text("canonical-1"))
 
 
 @dataclasses.dataclass(frozen=True)
