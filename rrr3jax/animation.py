@@ -20,26 +20,27 @@ from pathlib import Path
 from typing import NamedTuple
 
 import jax
-import matplotlib
 import numpy as np
+from matplotlib import animation as mpl_animation
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Polygon
+from PIL import Image
 
-matplotlib.use("Agg")
-from matplotlib import animation as mpl_animation  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Polygon  # noqa: E402
-from PIL import Image  # noqa: E402
-
-from rrr3jax.events import find_events  # noqa: E402
-from rrr3jax.kinematics import joint_positions  # noqa: E402
-from rrr3jax.plotting import CHAIN_COLORS  # noqa: E402
-from rrr3jax.report import Result  # noqa: E402
+from rrr3jax.events import find_events
+from rrr3jax.kinematics import joint_positions
+from rrr3jax.plotting import CHAIN_COLORS
+from rrr3jax.report import Result
 
 DEFAULT_FPS = 25.0
+"""Frames per second of playback, unless the result needs more than `DEFAULT_MAX_FRAMES`."""
 DEFAULT_MAX_FRAMES = 250
+"""Frames at most: a longer result plays at fewer frames per second."""
 DEFAULT_DPI = 80
+"""Pixels per inch of the frames."""
 FLASH_SECONDS = 0.5  # of playback time an event flashes
 FORMATS = (".gif", ".mp4")
+"""The file suffixes `RobotAnimation.save` writes (.mp4 needs ffmpeg)."""
 _MARKERS = {  # event kind: marker, colour, legend
     "type I": ("D", "tab:orange", "type I crossed"),
     "type II": ("X", "tab:red", "type II crossed"),

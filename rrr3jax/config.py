@@ -1,11 +1,21 @@
 """Configuration files: TOML in, a validated `Config` out.
 
-The format is that of `shared/configs/canonical-1.toml`, read as it is and
-extended with optional keys. Sections `[geometry]`, `[inertia]`,
-`[environment]` and `[initial]` are required; `[model]`, `[controller]` and
-`[simulation]` take defaults when absent. Every key is described once, in
-`rrr3jax.config_schema`; a bad value raises `ConfigError` before anything is
-traced, with a one-line message that names the dotted key, the value and the fix.
+The format is that of the packaged robots (`rrr3jax/robots/canonical-1.toml`;
+`rrr3jax.robots.text("canonical-1")` gives a copy to edit). Sections
+`[geometry]`, `[inertia]`, `[environment]` and `[initial]` are required;
+`[model]`, `[controller]` and `[simulation]` take defaults when absent. Every
+key is described once, in `rrr3jax.config_schema`; a bad value raises
+`ConfigError` before anything is traced, with a one-line message that names the
+dotted key, the value and the fix.
+
+Examples:
+  >>> from rrr3jax import robots
+  >>> from rrr3jax.config import config_from_dict, config_to_dict
+  >>> config = robots.load("canonical-1")
+  >>> config.model.kind, config.controller.kind, config.simulation.num_steps
+  ('full', 'none', 1000)
+  >>> config_from_dict(config_to_dict(config)).initial_pose.tolist()
+  [0.75, 0.4330127, 0.0]
 """
 
 from __future__ import annotations
@@ -25,10 +35,15 @@ from rrr3jax.params import RobotParams, make_params
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class ModelConfig:
-    """`[model]`: `kind` "full" or "paper"; `formulation` ("constrained" or "task",
-    full model only); `reading` ("eq31" or "eq32_34", paper model only);
-    `linearization_pose` (3,) where the paper model takes its Jacobians
-    (defaults to `initial.pose`; paper model only). Inapplicable fields are None."""
+    """The `[model]` section; fields that do not apply to `kind` are None.
+
+    Attributes:
+      kind: "full" (closed-chain rigid bodies) or "paper" (the paper's model).
+      formulation: "constrained" or "task" (full model only).
+      reading: "eq31" or "eq32_34" (paper model only).
+      linearization_pose: (3,) pose (x [m], y [m], phi [rad]) where the paper model
+        takes its Jacobians (paper model only; defaults to `initial.pose`).
+    """
 
     kind: str
     formulation: str | None
@@ -38,8 +53,15 @@ class ModelConfig:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class TrajectoryConfig:
-    """`controller.trajectory`: a circle of the platform centroid, `center` (2,) [m],
-    `radius` [m], travelled once every `period` [s] at platform angle `phi` [rad]."""
+    """`controller.trajectory`: a circle of the platform reference point.
+
+    Attributes:
+      kind: "circle".
+      center: (2,) centre [m].
+      radius: radius [m].
+      period: time of one turn [s].
+      phi: constant platform angle [rad].
+    """
 
     kind: str
     center: np.ndarray
@@ -50,16 +72,28 @@ class TrajectoryConfig:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class ControllerConfig:
-    """`[controller]`. Feedback kinds ("pd", "pd_gravity", "computed_torque") take
-    `kp`, `kd` (3,) (default 0.01 and 0.1, the paper's) and at most one of
-    `target_joints`, `target_pose` or `trajectory`; with none, the consumer
-    holds the initial configuration. `target_joints` are absolute joint angles
-    [rad] for the full model, but deviations q from the linearization
-    configuration for the paper model (the paper's step is 0.005 rad).
-    "open_loop" plays `torque_file`, an existing CSV with columns
-    t,tau1,tau2,tau3 (a path relative to the config file's folder, stored
-    absolute). `torque_limit` (3,) saturates, `noise_std` (3,) and `noise_seed`
-    add noise. Fields that do not apply to `kind` are None."""
+    """The `[controller]` section; fields that do not apply to `kind` are None.
+
+    Feedback kinds take at most one of `target_joints`, `target_pose` or
+    `trajectory`; with none, the consumer holds the initial configuration.
+
+    Attributes:
+      kind: "none", "pd", "pd_gravity", "computed_torque" or "open_loop".
+      kp, kd: (3,) feedback gains (default 0.01 and 0.1, the paper's); units as in
+        `rrr3jax.controllers.Gains`.
+      target_joints: (3,) joint angles [rad]: absolute for the full model, but
+        deviations q from the linearization configuration for the paper model (the
+        paper's step is 0.005 rad).
+      target_pose: (3,) pose (x [m], y [m], phi [rad]).
+      trajectory: a `TrajectoryConfig`.
+      space: "joint" or "task" (computed torque only).
+      torque_file: for "open_loop", an existing CSV with columns t,tau1,tau2,tau3,
+        given relative to the config file's folder and stored absolute.
+      torque_limit: (3,) saturation `|tau_i| <= limit_i` [N m].
+      noise_std: (3,) measurement noise standard deviations (see
+        `rrr3jax.simulate.Actuation`).
+      noise_seed: seed of the noise.
+    """
 
     kind: str
     kp: np.ndarray | None
@@ -76,8 +110,14 @@ class ControllerConfig:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class SimulationConfig:
-    """`[simulation]`: `duration` [s], step `dt` [s], `integrator` (a name of
-    `rrr3jax.integrators`), and `save_every` steps a saved sample."""
+    """The `[simulation]` section.
+
+    Attributes:
+      duration: simulated time [s], a whole number of steps.
+      dt: integrator step [s].
+      integrator: a name of `rrr3jax.integrators.NAMES`.
+      save_every: integrator steps per saved sample, dividing the step count.
+    """
 
     duration: float
     dt: float
@@ -92,9 +132,17 @@ class SimulationConfig:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Config:
-    """A validated configuration: `params`, `initial_pose` (3,) (x, y, phi),
-    `initial_velocity` (3,), `model`, `controller`, `simulation`, and `source`
-    (the file path, or "<dict>")."""
+    """A validated configuration (`load_config`, `config_from_dict`, `rrr3jax.robots.load`).
+
+    Attributes:
+      params: the robot, as `RobotParams`.
+      initial_pose: (3,) pose (x [m], y [m], phi [rad]) at t = 0.
+      initial_velocity: (3,) twist `(xdot [m/s], ydot [m/s], phidot [rad/s])` at t = 0.
+      model: the `ModelConfig`.
+      controller: the `ControllerConfig`.
+      simulation: the `SimulationConfig`.
+      source: the file path, or "<dict>".
+    """
 
     params: RobotParams
     initial_pose: np.ndarray
@@ -225,23 +273,45 @@ def config_from_dict(data: dict, source: str = "<dict>", base_dir=None, dtype=No
 
 
 def load_config(path, dtype=None) -> Config:
-    """Reads a TOML config file (see the module docstring); `dtype` as in
-    `config_from_dict`. Raises `ConfigError` naming the file."""
+    """Reads and validates a TOML config file (see the module docstring).
+
+    Args:
+      path: the file (`rrr3jax.robots.path(name)` for a packaged robot).
+      dtype: as in `config_from_dict`.
+
+    Raises:
+      ConfigError: naming the file, for a file that cannot be read, invalid TOML or
+        any invalid key.
+    """
+    path = Path(path)
+    return config_from_dict(
+        read_document(path), source=str(path), base_dir=path.parent, dtype=dtype
+    )
+
+
+def read_document(path) -> dict:
+    """The parsed TOML document of a config file, not yet validated.
+
+    Raises:
+      ConfigError: naming the file, for a file that cannot be read or invalid TOML.
+    """
     path = Path(path)
     try:
         with path.open("rb") as file:
-            data = tomllib.load(file)
+            return tomllib.load(file)
     except OSError as error:
         raise ConfigError(f"{path}: cannot read the config file ({error.strerror})") from None
     except tomllib.TOMLDecodeError as error:
         message = " ".join(str(error).split())
         raise ConfigError(f"{path}: invalid TOML: {message}") from None
-    return config_from_dict(data, source=str(path), base_dir=path.parent, dtype=dtype)
 
 
 def config_to_dict(config: Config) -> dict:
-    """The TOML document of `config` (plain lists and numbers): loading it gives
-    back the same `Config`. Link inertias and defaults are written out."""
+    """The TOML document of `config` (plain lists and numbers), for `config_from_dict`.
+
+    Loading it gives back the same `Config`; link inertias and defaults are
+    written out.
+    """
 
     def plain(value):
         if isinstance(value, dict):

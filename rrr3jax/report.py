@@ -21,22 +21,21 @@ import jax
 import jax.numpy as jnp
 import matplotlib
 import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-from matplotlib.figure import Figure  # noqa: E402
-
-from rrr3jax.config import FEEDBACK_KINDS, Config, ConfigError, config_from_dict  # noqa: E402
-from rrr3jax.controllers import CircleTrajectory, JointSetpoint  # noqa: E402
-from rrr3jax.dynamics.base import STATUS_NAMES  # noqa: E402
-from rrr3jax.events import Event, find_events  # noqa: E402
-from rrr3jax.kinematics import inverse_kinematics  # noqa: E402
-from rrr3jax.metrics import response_metrics  # noqa: E402
-from rrr3jax.plotting import CHAIN_COLORS  # noqa: E402
-from rrr3jax.problem import build_model, build_reference  # noqa: E402
-from rrr3jax.results import load_npz  # noqa: E402
-from rrr3jax.simulate import Trajectory  # noqa: E402
+from rrr3jax.config import FEEDBACK_KINDS, Config, ConfigError, config_from_dict
+from rrr3jax.controllers import CircleTrajectory, JointSetpoint
+from rrr3jax.dynamics.base import STATUS_NAMES
+from rrr3jax.events import Event, find_events
+from rrr3jax.kinematics import inverse_kinematics
+from rrr3jax.metrics import response_metrics
+from rrr3jax.plotting import CHAIN_COLORS
+from rrr3jax.problem import build_model, build_reference
+from rrr3jax.results import load_npz
+from rrr3jax.simulate import Trajectory
 
 SAMPLE_FIELDS = tuple(name for name in Trajectory._fields if name != "final_state")
+"""The per-sample arrays of a result: every `Trajectory` field but the final state."""
 _VECTOR_FIELDS = (
     "theta",
     "theta_rate",
@@ -47,7 +46,9 @@ _VECTOR_FIELDS = (
     "working_modes",
 )
 GRID_LIMIT = 16
+"""Elements of a batched result shown together at most (`--grid`)."""
 SETTLING_BAND = 0.02
+"""The settling band of the summary's metrics, a fraction of the step (2%)."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -55,12 +55,12 @@ from rrr3jax.metrics import METRIC_NAMES, response_metrics
 from rrr3jax.problem import Problem
 from rrr3jax.simulate import COMPILER_OPTIONS, DEFAULT_CHUNK, Trajectory, rollout
 
-# Peak memory of one element over the size of its saved trajectory: the scan's
-# stacked states and the per-sample diagnostics are a few times the samples.
 WORKSPACE_FACTOR = 4
-# Largest automatic chunk per device: a larger one falls out of cache and runs slower
-# (see `rrr3jax.simulate.DEFAULT_CHUNK`), and smaller chunks give finer progress.
+"""Peak memory of one element over the size of its saved trajectory: the scan's
+stacked states and the per-sample diagnostics are a few times the samples."""
 MAX_AUTO_CHUNK_PER_DEVICE = DEFAULT_CHUNK
+"""Largest automatic chunk per device: a larger one falls out of cache and runs slower
+(see `rrr3jax.simulate.DEFAULT_CHUNK`), and smaller chunks report progress more often."""
 
 
 def element_bytes(problem: Problem, keep: Sequence[str] = (), keep_every: int = 1) -> int:
@@ -88,7 +88,14 @@ def default_memory_limit(devices) -> int:
 
 
 class Chunk(NamedTuple):
-    """A finished chunk: elements `start:stop`, their metrics and kept trajectory fields."""
+    """A finished chunk, as `sweep` hands it to `on_chunk`.
+
+    Attributes:
+      index: the chunk's number, from 0. start, stop: its elements `start:stop` of the batch.
+      metrics: `{name: (stop - start,)}` for every field of `ResponseMetrics`.
+      trajectories: `{field: (stop - start, samples, ...)}` the kept fields.
+      seconds: wall time from its dispatch to its results on the host [s].
+    """
 
     index: int
     start: int
@@ -228,7 +235,13 @@ def plan(
     keep_every: int = 1,
     devices: Sequence[Any] | None = None,
 ) -> Plan:
-    """Checks a sweep before anything runs (arguments as in `sweep`); `ValueError` if bad."""
+    """Checks a sweep before anything runs (arguments as in `sweep`) and returns how it
+    will run: the resolved leaves, the devices and the chunk size.
+
+    Raises:
+      ValueError: an unknown leaf, a value of the wrong shape, or an element too large
+        for `memory_limit`.
+    """
     leaves = tuple(resolve(problem, name) for name in batch.names)
     seen = [leaf.name for leaf in leaves]
     if len(set(seen)) < len(seen):
@@ -312,7 +325,8 @@ def sweep(
       keep_every: keep every n-th saved sample of them.
       devices: the devices of the mesh (default: `jax.devices()`, every process's).
       skip_chunks: chunk indices not to compute (already done, for resuming).
-      on_chunk: called with each finished `Chunk`, in order.
+      on_chunk: called on the host with each finished `Chunk`, in order (to save it, or
+        to show progress); None for none. `sweep` prints nothing itself.
 
     Raises:
       ValueError: unknown names, values of the wrong shape, bad options, or an

@@ -55,7 +55,9 @@ from rrr3jax.scenarios import Scenarios, make_scenarios
 from rrr3jax.simulate import Trajectory
 
 OPTIMIZERS = ("adam", "lbfgs", "scipy_lbfgs")
+"""The optimizers `tune` knows by name (any optax `GradientTransformation` works too)."""
 GRADIENTS = ("reverse", "forward")
+"""How `tune` differentiates the loss: reverse mode, or one `jax.jvp` per variable."""
 
 
 def _check(problem: Problem, parametrization: Parametrization, optimizer, gradient) -> None:
@@ -97,6 +99,14 @@ class TuneResult:
     run_seconds: float
 
 
+def _report(record: dict, callback, log) -> None:
+    """Hands one iteration's record to the caller's `callback` and `log`, if given."""
+    if callback is not None:
+        callback(record["iteration"], record["loss"])
+    if log is not None:
+        log(_line(record))
+
+
 def _line(record: dict) -> str:
     def fmt(values):
         return "[" + ", ".join(f"{v:.5g}" for v in values) + "]"
@@ -112,6 +122,11 @@ def _line(record: dict) -> str:
 # transformations are built once (Adam's learning rate is a leaf of its state).
 _ADAM = optax.inject_hyperparams(optax.adam)(learning_rate=0.05)
 _LBFGS = optax.lbfgs()
+# Evaluations of the loss, counted on the host by `jax.debug.callback` from inside the
+# compiled step (the line search evaluates it a varying number of times). It is a
+# module-level total, never reset, that each `tune` call reads as a difference: a
+# counter of each call's own would be a different callable per call, baked into the
+# compiled step, and so would compile the step again for every call.
 _EVALUATIONS = [0]
 
 
@@ -176,7 +191,8 @@ def tune(
     gradient: str = "reverse",
     gradient_tolerance: float = 1e-9,
     loss_tolerance: float = 1e-10,
-    log: Callable[[str], Any] | None = print,
+    callback: Callable[[int, float], Any] | None = None,
+    log: Callable[[str], Any] | None = None,
 ) -> TuneResult:
     """Minimizes `loss` over the gains (and `controller_fields`) of `problem`.
 
@@ -204,7 +220,11 @@ def tune(
         ("scipy_lbfgs": its largest component, SciPy's `gtol`).
       loss_tolerance: L-BFGS stops when the loss changes by less than this
         (relative) over an iteration ("scipy_lbfgs": SciPy's `ftol`).
-      log: called with one line per iteration (None for silence).
+      callback: called on the host after each iteration's loss is known, as
+        `callback(iteration, loss)` (iteration 0 is the starting point; `history`
+        has the rest of each record); None for none. `tune` itself prints nothing.
+      log: called with one line of text per iteration (iteration, loss, gains,
+        gradient norm, evaluations), e.g. `print`; None for none.
 
     Raises:
       ValueError: for an unknown gain, field, optimizer, gradient or parametrization,
@@ -220,7 +240,7 @@ def tune(
     if optimizer == "scipy_lbfgs":
         return _tune_on_host(
             problem, parts, loss, scenarios, z, parametrization, checkpoint, gradient,
-            iterations, gradient_tolerance, loss_tolerance, log,
+            iterations, gradient_tolerance, loss_tolerance, callback, log,
         )  # fmt: skip
     transform = {"lbfgs": _LBFGS, "adam": _ADAM}.get(optimizer, optimizer)
     lbfgs = transform is _LBFGS
@@ -228,7 +248,10 @@ def tune(
     state = jax.tree.map(lambda leaf: jnp.array(leaf, dtype=leaf.dtype), transform.init(z))
     if transform is _ADAM:
         state.hyperparams["learning_rate"] = jnp.asarray(learning_rate, problem.initial_pose.dtype)
-    _EVALUATIONS[0] = 0
+    counted_before = _EVALUATIONS[0]
+
+    def evaluations() -> int:
+        return _EVALUATIONS[0] - counted_before
 
     history: list[dict] = []
     best: tuple[float, dict] | None = None
@@ -243,12 +266,11 @@ def tune(
             iteration=len(history),
             loss=value,
             grad_norm=grad_norm,
-            evaluations=_EVALUATIONS[0],
+            evaluations=evaluations(),
             **{n: np.asarray(getattr(tuned, n)).tolist() for n in GAIN_NAMES},
         )
         history.append(record)
-        if log is not None:
-            log(_line(record))
+        _report(record, callback, log)
         if math.isfinite(value) and (best is None or value < best[0]):
             best = (value, z)
         return grad_norm
@@ -286,7 +308,7 @@ def tune(
         if lbfgs:  # the last accepted point was evaluated by the line search
             note(z, optax.tree.get(state, "value"), optax.tree.get(state, "grad"))
     return _result(
-        problem, parametrization, scenarios, best, history, _EVALUATIONS[0], converged,
+        problem, parametrization, scenarios, best, history, evaluations(), converged,
         message, compile_seconds, run_seconds,
     )  # fmt: skip
 
@@ -318,7 +340,7 @@ def _result(
 
 def _tune_on_host(
     problem, parts, loss, scenarios, z, parametrization, checkpoint, gradient,
-    iterations, gradient_tolerance, loss_tolerance, log,
+    iterations, gradient_tolerance, loss_tolerance, callback, log,
 ) -> TuneResult:  # fmt: skip
     """`tune` with SciPy's L-BFGS-B driving `_value_and_grad` (compiled once)."""
     import scipy.optimize
@@ -358,8 +380,7 @@ def _tune_on_host(
             **{n: np.asarray(getattr(tuned, n)).tolist() for n in GAIN_NAMES},
         )
         history.append(record)
-        if log is not None:
-            log(_line(record))
+        _report(record, callback, log)
 
     x0 = np.asarray(flat, np.float64)
     fun(x0)
@@ -392,10 +413,21 @@ def evaluate(
     controller=None,
     scenarios: Scenarios | None = None,
 ) -> tuple[Trajectory, dict]:
-    """Simulates every scenario with `gains` and `controller` (default: the problem's)
-    and returns the batched trajectories (leading axis B) and every loss term (B,).
+    """Simulates every scenario with `gains` and `controller` and scores it.
 
     Compiles once per problem structure: calls that differ only in values reuse it.
+
+    Args:
+      problem: the simulation.
+      loss: the `Loss` whose terms are computed.
+      gains: the `Gains` (kp, kd: (3,) each); default: the problem's.
+      controller: the controller (e.g. a tuned `TuneResult.controller`); default: the
+        problem's.
+      scenarios: the batch of B scenarios (default: the problem's own, B = 1).
+
+    Returns:
+      The trajectories, every array with a leading axis B, and a dict of every loss
+      term's (B,) values, unweighted.
     """
     scenarios = scenarios if scenarios is not None else make_scenarios(problem)
     return _evaluate(

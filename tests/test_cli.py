@@ -387,6 +387,6 @@ def test_compile_cache_folder_follows_the_environment(tmp_path):
 def test_host_devices_follow_the_cores_unless_xla_flags_set_them():
     add = cli.xla_flags_with_host_devices
     assert add("", 2) == "--xla_force_host_platform_device_count=2"
-    assert add("--xla_dump_to=/tmp/x", 4).endswith("--xla_force_host_platform_device_count=4")
+    assert add("--xla_dump_to=xla_dump", 4).endswith("--xla_force_host_platform_device_count=4")
     given = "--xla_force_host_platform_device_count=1"
     assert add(given, 8) == given and add("", 1) == ""

@@ -13,7 +13,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
-import re
 
 import helpers
 import jax.numpy as jnp
@@ -208,7 +207,9 @@ def test_cli_writes_tables_heatmaps_and_summary(config_path, tmp_path, capsys, g
     out = tmp_path / "run"
     assert cli(config_path, out) == 0
     captured = capsys.readouterr()
-    assert re.search(r"chunk 2/2 \[#+\] 100%  eta 0 s", captured.err)
+    # The progress bar draws on a terminal only (tests/test_cli_progress.py); off one, the
+    # compile note stays on stderr and no bar is drawn.
+    assert "compiling one program for chunks of 4" in captured.err and "2/2" not in captured.err
     assert "best settling_time" in captured.out and "status: ok 6" in captured.out
     with np.load(out / "metrics.npz") as data:
         for name, values in grid_result.metrics.items():

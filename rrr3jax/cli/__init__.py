@@ -1,8 +1,13 @@
 """The `rrr3jax` command line: one module per command, each with
 `add_arguments(parser)` and `run(args) -> int`.
 
-Computes in float64 unless `--float32` is given. Bad input (a config error, a
-file that exists, a missing folder) prints one line on stderr and exits 2.
+Computes in float64 unless `--float32` is given (before or after the command).
+Bad input (a config error, a file that exists, a missing folder) prints one line
+on stderr and exits 2. The long commands (sweep, tune, identify, reproduce-paper)
+draw a progress bar on stderr where it is a terminal (`rrr3jax.cli.progress`);
+results and summaries go to stdout. Figures are drawn with matplotlib's Agg
+backend, chosen here once: the library never chooses one.
+
 Compiled programs are kept in JAX's persistent compilation cache, in the folder
 `$RRR3JAX_COMPILE_CACHE` (default `~/.cache/rrr3jax/jax`; `off` for none), so a
 command run again skips XLA's compilation. On a CPU, JAX gets one host device per
@@ -28,37 +33,86 @@ COMMANDS = {
     "report": ("rrr3jax.cli.report", "standard figures and summary.md of a result"),
     "sweep": ("rrr3jax.cli.sweep", "sweep parameters and gains, write metrics and heatmaps"),
     "tune": ("rrr3jax.cli.tune", "tune gains by gradient descent through the simulation"),
+    "robots": ("rrr3jax.cli.robots", "list the packaged robots, or write one out to edit"),
 }
+"""Command name -> (module, one line of help)."""
+
+NO_FLOAT32 = ("robots",)
+"""Commands that compute nothing, and so take no `--float32` of their own."""
+
+DESCRIPTION = """\
+Simulate the planar 3RRR parallel robot in JAX: its kinematics and singularity
+margins, its closed-chain dynamics under a controller, sweeps of parameters and
+gains, gain tuning by gradient through the simulation, identification of its
+inertial parameters from a trajectory, and the paper's Section 5 claim by claim."""
+"""The description of `rrr3jax --help`."""
+
+FLOAT32_HELP = "compute in float32 (default: float64); before or after COMMAND"
+"""Help of `--float32`, which is read before the command and after it."""
+
+
+def _epilog() -> str:
+    import textwrap
+
+    from rrr3jax import robots
+
+    paragraphs = (
+        "Run `rrr3jax COMMAND --help` for the options of a command.",
+        "CONFIG is a TOML file, or the name of a packaged robot (packaged: "
+        f"{', '.join(robots.names())}): `rrr3jax robots` lists them, and `rrr3jax robots "
+        "canonical-1 --out my.toml` writes one out to edit. Example: `rrr3jax simulate "
+        "canonical-1 --out result.npz`.",
+    )
+    return "\n\n".join(textwrap.fill(p, 79, break_on_hyphens=False) for p in paragraphs)
 
 
 def _parser() -> argparse.ArgumentParser:
     from rrr3jax import __version__
 
-    parser = argparse.ArgumentParser(prog="rrr3jax", description=__doc__.splitlines()[0])
-    parser.add_argument("--version", action="version", version=f"rrr3jax {__version__}")
-    parser.add_argument(
-        "--float32", action="store_true", help="compute in float32 (default: float64)"
+    parser = argparse.ArgumentParser(
+        prog="rrr3jax",
+        description=DESCRIPTION,
+        epilog=_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser.add_argument("--version", action="version", version=f"rrr3jax {__version__}")
+    parser.add_argument("--float32", action="store_true", help=FLOAT32_HELP)
+    sub = parser.add_subparsers(
+        dest="command",
+        required=True,
+        metavar="COMMAND",
+        help="one of these (`rrr3jax COMMAND --help` for its options):",
+    )
     for name, (module, help_text) in COMMANDS.items():
         command = sub.add_parser(name, help=help_text, description=help_text)
         command.set_defaults(module=module)
-        command.add_argument(
-            "--float32", action="store_true", help="compute in float32 (default: float64)"
-        )
+        if name not in NO_FLOAT32:
+            # SUPPRESS: absent here, the top-level value (False unless given there) stands
+            command.add_argument(
+                "--float32", action="store_true", default=argparse.SUPPRESS, help=FLOAT32_HELP
+            )
         importlib.import_module(module).add_arguments(command)
     return parser
 
 
 def compile_cache_folder(environ=os.environ) -> Path | None:
     """The persistent compilation cache's folder, or None where `RRR3JAX_COMPILE_CACHE`
-    is `off` (or empty, `0`, `none`)."""
+    is `off` (or empty, `0`, `none`).
+
+    Args:
+      environ: the environment to read (default: the process's).
+    """
     folder = environ.get("RRR3JAX_COMPILE_CACHE", str(Path.home() / ".cache/rrr3jax/jax"))
     return None if folder.strip().lower() in ("", "off", "0", "none") else Path(folder)
 
 
 def xla_flags_with_host_devices(flags: str, cores: int) -> str:
-    """`XLA_FLAGS` with one host device per core added, unless a count is given."""
+    """`XLA_FLAGS` with one host device per core added, unless a count is given.
+
+    Args:
+      flags: the current `XLA_FLAGS` (may be empty).
+      cores: CPU cores this process may use.
+    """
     if "xla_force_host_platform_device_count" in flags or cores < 2:
         return flags
     return f"{flags} --xla_force_host_platform_device_count={cores}".strip()
@@ -71,8 +125,26 @@ def _usable_cores() -> int:
     return os.cpu_count() or 1
 
 
+def _quiet_stdout() -> None:
+    """After a broken pipe (`rrr3jax ... | head`): send what is left of stdout to
+    devnull, so that Python's flush at exit raises no second `BrokenPipeError`."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # stdout without a file (captured)
+        pass
+
+
 def main(argv=None) -> int:
-    """Entry point of the `rrr3jax` console script."""
+    """Entry point of the `rrr3jax` console script and of `python -m rrr3jax`.
+
+    Args:
+      argv: the arguments after the program name (default: `sys.argv[1:]`).
+
+    Returns:
+      The exit status: 0 on success, 2 for bad input (one line on stderr), 130 when
+      interrupted, 1 when stdout was closed early (a broken pipe).
+    """
     parser = _parser()
     args = parser.parse_args(argv)
     # Read when JAX starts its CPU backend, at the first computation (none ran yet).
@@ -80,7 +152,10 @@ def main(argv=None) -> int:
         os.environ.get("XLA_FLAGS", ""), _usable_cores()
     )
     import jax
+    import matplotlib
 
+    # The commands write figures to files; no command has imported pyplot yet.
+    matplotlib.use("Agg")
     jax.config.update("jax_enable_x64", not args.float32)
     if (cache := compile_cache_folder()) is not None:
         jax.config.update("jax_compilation_cache_dir", str(cache))
@@ -88,7 +163,12 @@ def main(argv=None) -> int:
     from rrr3jax.config import ConfigError
 
     try:
-        return importlib.import_module(args.module).run(args)
+        code = importlib.import_module(args.module).run(args)
+        sys.stdout.flush()  # a closed pipe raises here, inside the try, not at exit
+        return code
+    except BrokenPipeError:
+        _quiet_stdout()
+        return 1
     except (ConfigError, ValueError, FileNotFoundError, FileExistsError) as error:
         message = " ".join(str(error).split())
         print(f"rrr3jax {args.command}: error: {message}", file=sys.stderr)

@@ -11,11 +11,14 @@ DEFAULT_FPS, DEFAULT_MAX_FRAMES, DEFAULT_DPI = 25.0, 250, 80
 
 
 def add_arguments(parser) -> None:
+    """Adds the options of `rrr3jax animate` to its `argparse.ArgumentParser`."""
     parser.add_argument("result", type=Path, help="a result of rrr3jax simulate (npz)")
     parser.add_argument(
         "--out", type=Path, required=True, metavar="ROBOT.gif", help=".gif (or .mp4 with ffmpeg)"
     )
-    parser.add_argument("--fps", type=float, default=DEFAULT_FPS, help="frames per second")
+    parser.add_argument(
+        "--fps", type=float, default=DEFAULT_FPS, help="frames per second (default 25)"
+    )
     parser.add_argument(
         "--speed", type=float, default=1.0, help="playback speed, times real time (default 1)"
     )
@@ -25,12 +28,15 @@ def add_arguments(parser) -> None:
         default=DEFAULT_MAX_FRAMES,
         help="at most this many frames; longer results play at fewer frames per second",
     )
-    parser.add_argument("--dpi", type=float, default=DEFAULT_DPI, help="pixels per inch")
+    parser.add_argument(
+        "--dpi", type=float, default=DEFAULT_DPI, help="pixels per inch (default 80)"
+    )
     add_selection_arguments(parser)
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")
 
 
 def run(args) -> int:
+    """Runs `rrr3jax animate` on the parsed `args`; returns the exit status (0)."""
     import time
 
     from rrr3jax.animation import RobotAnimation, movie_writer

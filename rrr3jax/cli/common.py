@@ -1,4 +1,4 @@
-"""Argument helpers shared by the commands."""
+"""Argument helpers shared by the commands: CONFIG, the dtype, output folders."""
 
 from __future__ import annotations
 
@@ -6,28 +6,111 @@ from pathlib import Path
 
 
 def add_config_argument(parser) -> None:
-    """The positional CONFIG argument (a TOML file in the project's format)."""
-    parser.add_argument("config", type=Path, help="robot config (TOML, format of canonical-1.toml)")
+    """Adds the positional CONFIG argument: a TOML file, or the name of a packaged robot.
+
+    Args:
+      parser: the command's `argparse.ArgumentParser`.
+    """
+    parser.add_argument(
+        "config",
+        metavar="CONFIG",
+        help="robot config: a TOML file, or a packaged robot's name such as canonical-1 "
+        "(`rrr3jax robots` lists them and writes one out to edit)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        dest="config_overrides",
+        metavar="KEY=VALUE",
+        help="override a config key, e.g. --set controller.kind=pd_gravity or "
+        "--set simulation.duration=0.5 (VALUE in TOML syntax, a bare word is a string; "
+        "repeat for more)",
+    )
+
+
+def _override(data: dict, assignment: str) -> None:
+    """Sets the dotted key of `KEY=VALUE` in the TOML document `data`, in place."""
+    import tomllib
+
+    from rrr3jax.config import ConfigError
+
+    key, sep, text = assignment.partition("=")
+    names = key.strip().split(".")
+    if not sep or not all(names) or not text.strip():
+        raise ConfigError(
+            f"--set {assignment!r}: give KEY=VALUE with a dotted key, e.g. "
+            "--set controller.kind=pd_gravity"
+        )
+    try:
+        value = tomllib.loads(f"value = {text}")["value"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()  # a bare word: a string, as `controller.kind=pd`
+    table = data
+    for depth, name in enumerate(names[:-1]):
+        table = table.setdefault(name, {})
+        if not isinstance(table, dict):
+            raise ConfigError(
+                f"--set {assignment!r}: {'.'.join(names[: depth + 1])} is a value, not a "
+                "section; name a key inside a section"
+            )
+    table[names[-1]] = value
+
+
+def config_path(config: str | Path) -> Path:
+    """The file CONFIG names: an existing file, else a packaged robot's file.
+
+    Something that reads as a path (a `.toml` suffix or a folder in it) is returned as
+    given, so that a missing file is reported as a file that cannot be read.
+
+    Raises:
+      ConfigError: a bare name that is neither a file nor a packaged robot (the message
+        lists the packaged robots).
+    """
+    from rrr3jax.robots import find
+
+    path = Path(config)
+    if not path.exists() and (path.suffix == ".toml" or len(path.parts) > 1):
+        return path
+    return find(config)
 
 
 def load(args):
-    """Loads `args.config` in the dtype the command line asked for."""
-    import jax.numpy as jnp
+    """The `Config` of `args.config` (a file or a packaged robot) with the `--set`
+    overrides applied, in the dtype of `args.float32`."""
+    from rrr3jax.config import config_from_dict, load_config, read_document
 
-    from rrr3jax.config import load_config
-
-    return load_config(args.config, dtype=jnp.float32 if args.float32 else jnp.float64)
+    path = config_path(args.config)
+    overrides = getattr(args, "config_overrides", [])
+    if not overrides:
+        return load_config(path, dtype=dtype_of(args))
+    data = read_document(path)
+    for assignment in overrides:
+        _override(data, assignment)
+    source = f"{path} (with --set {', '.join(overrides)})"
+    return config_from_dict(data, source=source, base_dir=path.parent, dtype=dtype_of(args))
 
 
 def dtype_of(args):
-    """The JAX dtype the command line asked for."""
+    """The JAX float dtype the command line asked for: float32 with `--float32`, else
+    float64."""
     import jax.numpy as jnp
 
     return jnp.float32 if args.float32 else jnp.float64
 
 
+def dtype_name(args) -> str:
+    """ "float32" or "float64", as `dtype_of(args)` (for metadata and messages)."""
+    return "float32" if args.float32 else "float64"
+
+
 def output_folder(path: Path, force: bool) -> Path:
-    """Creates an output folder; refuses a non-empty existing one unless `force`."""
+    """Creates the output folder `path` and returns it.
+
+    Raises:
+      ValueError: its parent folder does not exist, or it exists, is not empty and
+        `force` is False.
+    """
     path = Path(path)
     if not path.parent.is_dir():
         raise ValueError(f"{path}: the folder {path.parent} does not exist; create it first")

@@ -8,8 +8,11 @@ from rrr3jax.cli.common import add_config_argument, load
 
 
 def add_arguments(parser) -> None:
+    """Adds the options of `rrr3jax export-mjcf` to its `argparse.ArgumentParser`."""
     add_config_argument(parser)
-    parser.add_argument("--out", type=Path, required=True, metavar="robot.xml")
+    parser.add_argument(
+        "--out", type=Path, required=True, metavar="robot.xml", help="the MJCF file to write"
+    )
     parser.add_argument(
         "--timestep",
         type=float,
@@ -19,6 +22,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    """Runs `rrr3jax export-mjcf` on the parsed `args`; returns the exit status (0)."""
     import numpy as np
 
     from rrr3jax.mjcf import export_mjcf

@@ -6,9 +6,11 @@ import time
 from pathlib import Path
 
 from rrr3jax.cli.common import add_config_argument, load
+from rrr3jax.cli.progress import add_quiet_argument
 
 
 def add_arguments(parser) -> None:
+    """Adds the options of `rrr3jax identify` to its `argparse.ArgumentParser`."""
     add_config_argument(parser)
     parser.add_argument(
         "--data", type=Path, required=True, metavar="TRAJ.csv",
@@ -44,6 +46,7 @@ def add_arguments(parser) -> None:
         help="output error drives the model with the config's controller, not the torques",
     )  # fmt: skip
     parser.add_argument("--force", action="store_true", help="write into a non-empty DIR")
+    add_quiet_argument(parser)
 
 
 def _smoothing(text: str) -> float | None:
@@ -59,7 +62,9 @@ def _smoothing(text: str) -> float | None:
 
 
 def run(args) -> int:
+    """Runs `rrr3jax identify` on the parsed `args`; returns the exit status (0)."""
     from rrr3jax.cli.common import output_folder
+    from rrr3jax.cli.progress import progress_bar
     from rrr3jax.identify import Noise, identify, read_measurements
     from rrr3jax.identify.report import write_report
 
@@ -82,12 +87,19 @@ def run(args) -> int:
     data = read_measurements(args.data)
     noise = Noise(args.noise_theta, args.noise_rate, args.noise_tau)
     start = time.perf_counter()
-    result = identify(
-        config, data, estimators=estimators, free=args.free, noise=noise if any(noise) else None,
-        derivative=args.derivative, smoothing=smoothing, segment_duration=args.segment,
-        control=args.control, replay_controller=args.replay_controller,
-        source=str(args.data), csv_rows=True,
-    )  # fmt: skip
+
+    def on_estimate(method: str, estimate) -> None:
+        bar.set_postfix_str(f"{method} loss {estimate.loss:.3g}", refresh=False)
+        bar.update(1)
+
+    with progress_bar(len(estimators), "identify", "estimator", args.quiet) as bar:
+        result = identify(
+            config, data, estimators=estimators, free=args.free,
+            noise=noise if any(noise) else None, derivative=args.derivative,
+            smoothing=smoothing, segment_duration=args.segment, control=args.control,
+            replay_controller=args.replay_controller, source=str(args.data), csv_rows=True,
+            callback=on_estimate,
+        )  # fmt: skip
     elapsed = time.perf_counter() - start
     folder = output_folder(args.out, args.force)
     header = (

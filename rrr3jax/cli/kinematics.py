@@ -9,16 +9,23 @@ import numpy as np
 from rrr3jax.cli.common import add_config_argument, load
 
 MEASURES = ("type_ii_margin", "type_i_margin", "dexterity")
+"""The measures of `rrr3jax.workspace.workspace_map` that `--map` can draw."""
 
 
 def add_arguments(parser) -> None:
+    """Adds the options of `rrr3jax kinematics` to its `argparse.ArgumentParser`."""
     add_config_argument(parser)
     parser.add_argument("--draw", type=Path, metavar="PNG", help="write a drawing of the robot")
     parser.add_argument("--map", type=Path, metavar="PNG", help="write a workspace map")
     parser.add_argument(
-        "--measure", choices=MEASURES, default="type_ii_margin", help="quantity of --map"
+        "--measure",
+        choices=MEASURES,
+        default="type_ii_margin",
+        help="quantity of --map (default type_ii_margin)",
     )
-    parser.add_argument("--grid", type=int, default=121, help="points per axis of --map")
+    parser.add_argument(
+        "--grid", type=int, default=121, help="points per axis of --map (default 121)"
+    )
     parser.add_argument("--force", action="store_true", help="overwrite existing PNGs")
 
 
@@ -27,6 +34,7 @@ def _fmt(values) -> str:
 
 
 def run(args) -> int:
+    """Runs `rrr3jax kinematics` on the parsed `args`; returns the exit status (0)."""
     from rrr3jax import kinematics as k
     from rrr3jax import plotting
     from rrr3jax.results import check_output_path

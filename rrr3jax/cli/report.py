@@ -6,7 +6,8 @@ from pathlib import Path
 
 
 def add_selection_arguments(parser) -> None:
-    """`--element K` / `--grid`: which trajectories of a batched result to show."""
+    """Adds `--element K` / `--grid` (which trajectories of a batched result to show) to
+    an `argparse.ArgumentParser`."""
     choice = parser.add_mutually_exclusive_group()
     choice.add_argument("--element", type=int, metavar="K", help="element K of a batched result")
     choice.add_argument(
@@ -15,6 +16,7 @@ def add_selection_arguments(parser) -> None:
 
 
 def add_arguments(parser) -> None:
+    """Adds the options of `rrr3jax report` to its `argparse.ArgumentParser`."""
     parser.add_argument("result", type=Path, help="a result of rrr3jax simulate (npz)")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     add_selection_arguments(parser)
@@ -22,6 +24,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    """Runs `rrr3jax report` on the parsed `args`; returns the exit status (0)."""
     from rrr3jax.cli.common import output_folder
     from rrr3jax.report import choose_elements, load_result, write_report
 

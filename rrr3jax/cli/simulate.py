@@ -8,12 +8,19 @@ from pathlib import Path
 
 import numpy as np
 
-from rrr3jax.cli.common import add_config_argument, dtype_of, load
+from rrr3jax.cli.common import add_config_argument, dtype_name, dtype_of, load
 
 
 def add_arguments(parser) -> None:
+    """Adds the options of `rrr3jax simulate` to its `argparse.ArgumentParser`."""
     add_config_argument(parser)
-    parser.add_argument("--out", type=Path, required=True, metavar="RESULT.npz")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="RESULT.npz",
+        help="the result: every saved sample and the config (`rrr3jax report` reads it)",
+    )
     parser.add_argument("--csv", type=Path, metavar="RESULT.csv", help="also write a CSV")
     parser.add_argument(
         "--plot", type=Path, metavar="DIR", help="write PNGs of q, error, tau_q, tau_x"
@@ -22,6 +29,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    """Runs `rrr3jax simulate` on the parsed `args`; returns the exit status (0)."""
     import jax
 
     from rrr3jax import plotting
@@ -59,7 +67,7 @@ def run(args) -> int:
         formulation=config.model.formulation,
         status=status,
         status_name=STATUS_NAMES.get(status, "unknown"),
-        dtype="float32" if args.float32 else "float64",
+        dtype=dtype_name(args),
     )
     save_npz(args.out, trajectory, json.loads(json.dumps(metadata, default=str)))
     if args.csv is not None:

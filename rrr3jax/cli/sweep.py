@@ -18,21 +18,25 @@ import csv
 import hashlib
 import json
 import os
-import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from rrr3jax.cli.common import add_config_argument, dtype_of, load
+from rrr3jax.cli.progress import add_quiet_argument
 
 FORMAT = "rrr3jax-sweep"
+"""The `format` of `DIR/sweep.json`, which `--resume` checks."""
 FORMAT_VERSION = 1
+"""The version of that format."""
 HEATMAP_METRICS = ("settling_time", "overshoot", "iae", "status")
+"""The metrics drawn as `DIR/heatmap_<metric>.png` for a two-dimensional grid."""
 _MAXIMIZED = ("min_type_i_margin", "min_type_ii_margin")
 
 
 def add_arguments(parser) -> None:
+    """Adds the options of `rrr3jax sweep` to its `argparse.ArgumentParser`."""
     from rrr3jax.metrics import METRIC_NAMES
 
     add_config_argument(parser)
@@ -44,7 +48,10 @@ def add_arguments(parser) -> None:
         help="a grid axis, NAME=START:STOP:COUNT[:lin|log] or NAME=V1,V2,... (repeat for more)",
     )
     parser.add_argument(
-        "--samples", type=Path, metavar="FILE.csv", help="explicit samples: a header of names"
+        "--samples",
+        type=Path,
+        metavar="FILE.csv",
+        help="explicit samples instead of --grid: a header of names, one row per element",
     )
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     parser.add_argument(
@@ -53,21 +60,38 @@ def add_arguments(parser) -> None:
         choices=[m for m in METRIC_NAMES if m != "status"],
         help="metric of the best element (failed elements ignored; default settling_time)",
     )
-    parser.add_argument("--chunk-size", type=int, help="elements per compiled call")
-    parser.add_argument("--memory-limit", type=float, metavar="MIB", help="memory per device")
+    parser.add_argument(
+        "--chunk-size",
+        type=int,
+        help="elements per compiled call (default: as many as --memory-limit allows)",
+    )
+    parser.add_argument(
+        "--memory-limit",
+        type=float,
+        metavar="MIB",
+        help="memory a chunk may use per device [MiB] (default: half the accelerator's, "
+        "or a quarter of the host's)",
+    )
     parser.add_argument(
         "--keep", default="", metavar="FIELDS", help="trajectory fields to keep, e.g. theta,tau"
     )
-    parser.add_argument("--keep-every", type=int, default=1, help="keep every n-th sample")
+    parser.add_argument(
+        "--keep-every", type=int, default=1, help="keep every n-th sample of --keep (default 1)"
+    )
     parser.add_argument("--resume", action="store_true", help="continue the sweep in DIR")
     parser.add_argument("--force", action="store_true", help="write into a non-empty DIR")
     parser.add_argument("--coordinator", metavar="HOST:PORT", help="jax.distributed coordinator")
     parser.add_argument("--num-processes", type=int, help="processes of a distributed sweep")
     parser.add_argument("--process-id", type=int, help="this process's index")
+    add_quiet_argument(parser)
 
 
 def parse_axis(text: str) -> tuple[str, np.ndarray]:
-    """`NAME=START:STOP:COUNT[:lin|log]` or `NAME=V1,V2,...` -> (name, values)."""
+    """`NAME=START:STOP:COUNT[:lin|log]` or `NAME=V1,V2,...` -> (name, values (COUNT,)).
+
+    Raises:
+      ValueError: the text does not follow either form (the message says how).
+    """
     usage = "expected NAME=START:STOP:COUNT[:lin|log] or NAME=V1,V2,..."
     name, sep, spec = text.partition("=")
     if not sep or not name.strip() or not spec.strip():
@@ -97,7 +121,14 @@ def parse_axis(text: str) -> tuple[str, np.ndarray]:
 
 
 def read_samples(path: Path) -> dict[str, np.ndarray]:
-    """Columns of a CSV of samples: a header of names, one row of numbers per element."""
+    """Columns of a CSV of samples: a header of names, one row of numbers per element.
+
+    Returns:
+      name -> (B,) values, B the number of rows after the header.
+
+    Raises:
+      ValueError: the file cannot be read, or is not a header and rows of numbers.
+    """
     try:
         with open(path, newline="") as file:
             rows = [row for row in csv.reader(file) if row and any(c.strip() for c in row)]
@@ -116,7 +147,8 @@ def read_samples(path: Path) -> dict[str, np.ndarray]:
 
 
 def sweep_hash(config, batch, options: dict) -> str:
-    """SHA-256 of what decides the results: the config, the batch and the options."""
+    """SHA-256 (64 hex digits) of what decides the results: the config, the batch and
+    the options (`--keep`, `--keep-every`, the dtype)."""
     from rrr3jax.config import config_to_dict
 
     document = dict(
@@ -190,13 +222,6 @@ def _read_chunk(folder: Path, index: int, digest: str, start: int, stop: int):
         return None
 
 
-def _progress(done: int, total: int, seconds: float, computed: int) -> str:
-    fraction = done / total
-    bar = "#" * round(20 * fraction) + "." * (20 - round(20 * fraction))
-    eta = seconds / computed * (total - done) if computed else 0.0
-    return f"chunk {done}/{total} [{bar}] {100 * fraction:3.0f}%  eta {eta:.0f} s"
-
-
 def _log_spaced(values: np.ndarray) -> bool:
     return (
         len(values) > 2
@@ -216,12 +241,18 @@ def _edges(values: np.ndarray, log: bool) -> np.ndarray:
 
 
 def save_heatmaps(folder: Path, result, metrics=HEATMAP_METRICS) -> list[Path]:
-    """PNG heatmaps of `metrics` over a two-dimensional grid of scalars (none otherwise)."""
-    import matplotlib
+    """Writes `heatmap_<metric>.png` into `folder` for each of `metrics` over a
+    two-dimensional grid of scalars; returns their paths (none for other batches).
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Args:
+      folder: an existing folder.
+      result: the `SweepResult` of a grid of two named scalars (log-spaced axes are
+        drawn on log scales).
+      metrics: names of `rrr3jax.metrics.METRIC_NAMES` to draw ("status" as categories).
+    """
+    from matplotlib import colormaps
     from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.figure import Figure
 
     from rrr3jax.dynamics.base import STATUS_NAMES
     from rrr3jax.metrics import METRIC_UNITS
@@ -234,17 +265,18 @@ def save_heatmaps(folder: Path, result, metrics=HEATMAP_METRICS) -> list[Path]:
     paths = []
     for metric in metrics:
         values = result.on_grid(metric).astype(float).T  # rows: y (the second name)
-        fig, ax = plt.subplots(figsize=(6, 4.8), layout="constrained")
+        fig = Figure(figsize=(6, 4.8), layout="constrained")
+        ax = fig.subplots()
         if metric == "status":
             codes = sorted(STATUS_NAMES)
-            cmap = ListedColormap(plt.get_cmap("tab10").colors[: len(codes)])
+            cmap = ListedColormap(colormaps["tab10"].colors[: len(codes)])
             norm = BoundaryNorm(np.arange(len(codes) + 1) - 0.5, len(codes))
             mesh = ax.pcolormesh(_edges(xs, xlog), _edges(ys, ylog), values, cmap=cmap, norm=norm)
             bar = fig.colorbar(mesh, ax=ax, ticks=codes)
             bar.ax.set_yticklabels([STATUS_NAMES[c] for c in codes])
         else:
             shown = np.ma.masked_invalid(values)
-            cmap = plt.get_cmap("viridis").with_extremes(bad="0.8")
+            cmap = colormaps["viridis"].with_extremes(bad="0.8")
             mesh = ax.pcolormesh(_edges(xs, xlog), _edges(ys, ylog), shown, cmap=cmap)
             fig.colorbar(mesh, ax=ax, label=f"{metric} [{METRIC_UNITS[metric]}]")
             if np.any(~np.isfinite(values)):
@@ -255,7 +287,6 @@ def save_heatmaps(folder: Path, result, metrics=HEATMAP_METRICS) -> list[Path]:
         ax.set_ylabel(yname)
         path = folder / f"heatmap_{metric}.png"
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         paths.append(path)
     return paths
 
@@ -311,6 +342,7 @@ def _summary(result, best: str, status_names) -> list[str]:
 
 
 def run(args) -> int:
+    """Runs `rrr3jax sweep` on the parsed `args`; returns the exit status (0)."""
     import dataclasses
 
     import jax
@@ -322,6 +354,7 @@ def run(args) -> int:
             process_id=args.process_id,
         )
     from rrr3jax.cli.common import output_folder
+    from rrr3jax.cli.progress import note, progress_bar
     from rrr3jax.dynamics.base import STATUS_NAMES
     from rrr3jax.problem import build_problem
     from rrr3jax.sweep import plan, sweep
@@ -391,37 +424,31 @@ def run(args) -> int:
         )
         _write_json(manifest_path, manifest)
     total = setup.num_chunks
-    state = dict(done=len(finished), computed=0, seconds=0.0)
-    if finished and writer:
-        print(f"resuming: {len(finished)} of {total} chunks already done", file=sys.stderr)
-    if writer and len(finished) < total:
-        print(
+    quiet = args.quiet or not writer
+    if finished:
+        note(f"resuming: {len(finished)} of {total} chunks already done", quiet)
+    if len(finished) < total:
+        note(
             f"compiling one program for chunks of {chunk_size} on {len(setup.devices)} device(s)",
-            file=sys.stderr,
+            quiet,
         )
 
     def on_chunk(chunk):
-        state["done"] += 1
-        state["computed"] += 1
-        state["seconds"] += chunk.seconds
         if writer:
             _write_chunk(folder, chunk, digest)
-            print(
-                _progress(state["done"], total, state["seconds"], state["computed"]),
-                file=sys.stderr,
-                flush=True,
-            )
+        bar.update(1)
 
-    result = sweep(
-        problem,
-        batch,
-        chunk_size=chunk_size,
-        memory_limit=limit,
-        keep=keep,
-        keep_every=args.keep_every,
-        skip_chunks=finished,
-        on_chunk=on_chunk,
-    )
+    with progress_bar(total, "sweep", "chunk", quiet, initial=len(finished)) as bar:
+        result = sweep(
+            problem,
+            batch,
+            chunk_size=chunk_size,
+            memory_limit=limit,
+            keep=keep,
+            keep_every=args.keep_every,
+            skip_chunks=finished,
+            on_chunk=on_chunk,
+        )
     metrics = {k: v.copy() for k, v in result.metrics.items()}
     trajectories = {k: v.copy() for k, v in result.trajectories.items()}
     for c, (values, kept) in finished.items():

@@ -2,8 +2,9 @@
 
 Differentiates a loss of the simulated response through the simulation with
 respect to the per-joint gains `Kp`, `Kd` (feedback controllers) or the torque
-samples (`open_loop`) and minimizes it with optax (L-BFGS or Adam). Prints one
-line per iteration and writes `DIR/result.json` (the tuned gains, the losses
+samples (`open_loop`) and minimizes it with optax (L-BFGS or Adam), or SciPy's
+L-BFGS-B. Shows its progress on stderr (`rrr3jax.cli.progress`), prints what it
+found, and writes `DIR/result.json` (the tuned gains, the losses
 and terms before and after, the history), `DIR/loss_history.png` and
 `DIR/response_before_after.png`.
 """
@@ -17,49 +18,92 @@ from pathlib import Path
 import numpy as np
 
 from rrr3jax.cli.common import add_config_argument, dtype_of, load
+from rrr3jax.cli.progress import add_quiet_argument
 
 WEIGHTS = ("ise", "itae", "effort", "overshoot", "torque_limit", "settling", "status")
+"""The loss terms of `rrr3jax.losses` a weight can be given to (`--ise W`, ...)."""
+WEIGHT_HELP = {
+    "ise": "integral of the squared scaled joint error [s]",
+    "itae": "integral of time times the absolute scaled error [s^2]",
+    "effort": "integral of the squared scaled torque [s]",
+    "overshoot": "integral of the squared overshoot beyond the target, a fraction of the step",
+    "torque_limit": "integral of the squared torque beyond --limit",
+    "settling": "smooth 2%% settling time [s] (with --settling-target: its squared relative miss)",
+    "status": "fraction of samples whose status is not ok (a singularity, divergence)",
+}
+"""One line of help for each of `WEIGHTS` (argparse format: `%%` is a percent sign)."""
 
 
 def add_arguments(parser) -> None:
+    """Adds the options of `rrr3jax tune` to its `argparse.ArgumentParser`."""
     add_config_argument(parser)
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    parser.add_argument("--optimizer", choices=("lbfgs", "adam", "scipy_lbfgs"), default="lbfgs")
+    parser.add_argument(
+        "--optimizer",
+        choices=("lbfgs", "adam", "scipy_lbfgs"),
+        default="lbfgs",
+        help="optax's L-BFGS, optax's Adam, or SciPy's L-BFGS-B on the host (default lbfgs)",
+    )
     parser.add_argument(
         "--gradient",
         choices=("reverse", "forward"),
         default="reverse",
         help="reverse mode, or one forward-mode derivative per variable (few variables)",
     )
-    parser.add_argument("--iterations", type=int, default=50, help="at most (default 50)")
-    parser.add_argument("--learning-rate", type=float, default=0.05, help="Adam's (default 0.05)")
+    parser.add_argument(
+        "--iterations", type=int, default=50, help="optimizer iterations at most (default 50)"
+    )
+    parser.add_argument(
+        "--learning-rate", type=float, default=0.05, help="Adam's step size (default 0.05)"
+    )
     group = parser.add_argument_group("loss weights (default: --ise 1 --status 10, others 0)")
     for name in WEIGHTS:
-        group.add_argument(f"--{name.replace('_', '-')}", type=float, metavar="W")
+        group.add_argument(
+            f"--{name.replace('_', '-')}", type=float, metavar="W", help=WEIGHT_HELP[name]
+        )
     parser.add_argument(
         "--error-scale",
         type=float,
         metavar="RAD",
         help="error counted as 1 (default: the step of the set point, else 0.01 rad)",
     )
-    parser.add_argument("--torque-scale", type=float, default=1.0, metavar="NM")
-    parser.add_argument("--settling-target", type=float, metavar="S", help="settling time to match")
-    parser.add_argument("--band", type=float, default=0.02, help="settling band (default 0.02)")
+    parser.add_argument(
+        "--torque-scale",
+        type=float,
+        default=1.0,
+        metavar="NM",
+        help="torque counted as 1 in the effort and torque-limit terms [N m] (default 1)",
+    )
+    parser.add_argument(
+        "--settling-target", type=float, metavar="S", help="settling time to match [s]"
+    )
+    parser.add_argument(
+        "--band",
+        type=float,
+        default=0.02,
+        help="settling band, a fraction of the step (default 0.02)",
+    )
     parser.add_argument(
         "--limit",
         type=float,
         default=float("inf"),
         metavar="NM",
-        help="soft torque limit of --torque-limit",
+        help="soft torque limit of --torque-limit [N m] (default: none)",
     )
     parser.add_argument(
         "--tie-joints", action="store_true", help="one Kp and one Kd for all joints"
     )
-    parser.add_argument("--positivity", choices=("log", "softplus"), default="log")
     parser.add_argument(
-        "--checkpoint", action="store_true", help="checkpoint the scan (less memory)"
+        "--positivity",
+        choices=("log", "softplus"),
+        default="log",
+        help="how the gains are kept positive: k = exp(z) or softplus(z) (default log)",
+    )
+    parser.add_argument(
+        "--checkpoint", action="store_true", help="checkpoint the scan: less memory, more time"
     )
     parser.add_argument("--force", action="store_true", help="write into a non-empty DIR")
+    add_quiet_argument(parser)
 
 
 def _loss(args, problem):
@@ -95,14 +139,18 @@ def _loss(args, problem):
 
 
 def save_loss_history(path, history: list[dict], title: str = "") -> None:
-    """The loss (log scale) and the gradient norm against the iteration."""
-    import matplotlib
+    """Writes a PNG of the loss and the gradient norm (log scales) against the iteration.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Args:
+      path: the PNG file to write.
+      history: `TuneResult.history`: dicts with `iteration`, `loss`, `grad_norm`.
+      title: the figure's title.
+    """
+    from matplotlib.figure import Figure
 
     it = [r["iteration"] for r in history]
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+    fig = Figure(figsize=(9, 3.5))
+    axes = fig.subplots(1, 2)
     axes[0].semilogy(it, [r["loss"] for r in history], "o-", ms=3)
     axes[0].set_ylabel("loss")
     axes[1].semilogy(it, [max(r["grad_norm"], 1e-300) for r in history], "o-", ms=3, color="C1")
@@ -113,19 +161,25 @@ def save_loss_history(path, history: list[dict], title: str = "") -> None:
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def save_before_after(path, t, target, responses: dict, title: str = "") -> None:
-    """Joint error `target - theta` and torques of each response (name -> (theta, tau))."""
-    import matplotlib
+    """Writes a PNG of the joint error `target - theta` and the torques of each response.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Args:
+      path: the PNG file to write.
+      t: (N,) sample times [s].
+      target: (N, 3) reference joint angles [rad].
+      responses: name -> (theta (N, 3) [rad], tau (N, 3) [N m]), drawn in line styles
+        dashed, solid, dotted, dash-dotted in order.
+      title: the figure's title.
+    """
+    from matplotlib.figure import Figure
 
     colors = ("C0", "C1", "C2")
     styles = ("--", "-", ":", "-.")
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6), sharex=True)
+    fig = Figure(figsize=(7.5, 6))
+    axes = fig.subplots(2, 1, sharex=True)
     for k, (name, (theta, tau)) in enumerate(responses.items()):
         style = styles[k % len(styles)]
         error = np.asarray(target) - np.asarray(theta)
@@ -142,7 +196,6 @@ def save_before_after(path, t, target, responses: dict, title: str = "") -> None
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _plain(value):
@@ -161,9 +214,11 @@ def _json_safe(value):
 
 
 def run(args) -> int:
+    """Runs `rrr3jax tune` on the parsed `args`; returns the exit status (0)."""
     import jax
 
     from rrr3jax.cli.common import output_folder
+    from rrr3jax.cli.progress import note, progress_bar
     from rrr3jax.losses import reference_angles
     from rrr3jax.metrics import response_metrics
     from rrr3jax.problem import build_problem
@@ -187,24 +242,33 @@ def run(args) -> int:
     problem = build_problem(config, dtype_of(args))
     loss = _loss(args, problem)
     tuned_names = dict(gains=(), controller_fields=("torques",)) if kind == "open_loop" else {}
-    print(
+    note(
         f"tuning {', '.join(tuned_names.get('controller_fields', ('kp', 'kd')))} of "
         f"{config.source} ({kind}, {config.model.kind} model, {problem.num_steps} steps) with "
         f"{args.optimizer}; loss weights "
-        + ", ".join(f"{n} {w:g}" for n, w in loss.weights().items() if w)
+        + ", ".join(f"{n} {w:g}" for n, w in loss.weights().items() if w),
+        args.quiet,
     )
-    result = tune(
-        problem,
-        loss,
-        optimizer=args.optimizer,
-        iterations=args.iterations,
-        learning_rate=args.learning_rate,
-        tie_joints=args.tie_joints,
-        positivity=args.positivity,
-        checkpoint=args.checkpoint,
-        gradient=args.gradient,
-        **tuned_names,
-    )
+
+    def on_iteration(iteration: int, value: float) -> None:
+        bar.set_postfix_str(f"loss {value:.6g}", refresh=False)  # drawn by the update
+        # iteration 0 is the start; L-BFGS reports one more, its last accepted point
+        bar.update(min(iteration + 1, args.iterations) - bar.n)
+
+    with progress_bar(args.iterations, "tune", "iteration", args.quiet) as bar:
+        result = tune(
+            problem,
+            loss,
+            optimizer=args.optimizer,
+            iterations=args.iterations,
+            learning_rate=args.learning_rate,
+            tie_joints=args.tie_joints,
+            positivity=args.positivity,
+            checkpoint=args.checkpoint,
+            gradient=args.gradient,
+            callback=on_iteration,
+            **tuned_names,
+        )
     print(
         f"{result.message}: loss {result.initial_loss:.6g} -> {result.loss:.6g} in "
         f"{len(result.history)} iterations, {result.evaluations} evaluations "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -26,8 +27,9 @@ from rrr3jax.identify.samples import Samples, prepare
 from rrr3jax.params import RobotParams
 
 ESTIMATORS = ("least_squares", "equation_error", "output_error")
-# Residual weights where the noise of a channel is not given [rad, rad/s, N m].
+"""The estimators `identify` runs, in this order by default."""
 DEFAULT_SIGMA = Noise(theta=1e-4, theta_rate=1e-3, tau=1e-2)
+"""Residual weights where the noise of a channel is not given [rad, rad/s, N m]."""
 
 
 class Estimate(NamedTuple):
@@ -161,6 +163,7 @@ def identify(
     max_iterations: int = 400,
     source: str = "<arrays>",
     csv_rows: bool = False,
+    callback: Callable[[str, Estimate], None] | None = None,
 ) -> Identification:
     """Estimates the inertial parameters of `config`'s model from a trajectory.
 
@@ -189,6 +192,14 @@ def identify(
         both run (each log-parametrized value clipped to within a factor 20 of
         the prior; the linear ones to 20 scales).
       max_iterations: L-BFGS iterations at most, per estimator.
+      source: what the data came from, named in error messages (e.g. the CSV's path).
+      csv_rows: error messages name CSV rows (the header is row 1) rather than
+        sample indices.
+      callback: called on the host after each estimator, in order, as
+        `callback(method, estimate)`; None for none. Prints nothing itself.
+
+    Returns:
+      The `Identification`: the estimates, identifiability and fits.
 
     Raises:
       ValueError: for bad data (naming the row and column), an unknown estimator,
@@ -303,6 +314,8 @@ def identify(
             fit[method] = np.concatenate(
                 [np.asarray(theta[:, :-1]).reshape(-1, 3), np.asarray(theta[-1, -1:])]
             )
+        if callback is not None:
+            callback(method, estimates[method])
     return Identification(model, samples, report, param, estimates, lsq, fit)
 
 

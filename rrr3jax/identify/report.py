@@ -97,17 +97,15 @@ def estimates_json(result: Identification) -> dict:
 def save_fit_figures(folder: Path, result: Identification) -> list[Path]:
     """PNGs of the torque fit (least squares, equation error) and of the joint-angle
     fit (output error)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     t = np.asarray(result.samples.t)
     measured_tau = np.asarray(result.samples.tau)
     paths = []
     torque_methods = [m for m in result.estimates if m != "output_error"]
     if torque_methods:
-        fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+        fig = Figure(figsize=(11, 7))
+        axes = fig.subplots(3, 2, sharex=True)
         for method in torque_methods:
             predicted = predicted_torques(result, method)
             for i in range(3):
@@ -127,12 +125,12 @@ def save_fit_figures(folder: Path, result: Identification) -> list[Path]:
         fig.tight_layout()
         paths.append(folder / "fit_torque.png")
         fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
     if result.fit.get("output_error") is not None:
         simulated = result.fit["output_error"]
         n = simulated.shape[0]
         theta = np.asarray(result.samples.theta)[:n]
-        fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+        fig = Figure(figsize=(11, 7))
+        axes = fig.subplots(3, 2, sharex=True)
         for i in range(3):
             axes[i, 0].plot(t[:n], theta[:, i], "k:", lw=1, label="measured")
             axes[i, 0].plot(t[:n], simulated[:, i], lw=1, label="output error (segments)")
@@ -148,7 +146,6 @@ def save_fit_figures(folder: Path, result: Identification) -> list[Path]:
         fig.tight_layout()
         paths.append(folder / "fit_output_error.png")
         fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
     return paths
 
 

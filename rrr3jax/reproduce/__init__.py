@@ -1,4 +1,4 @@
-"""Reproduce Section 5 of the paper claim by claim (the main job).
+"""Reproduce Section 5 of the paper claim by claim.
 
 The paper simulates its model (eq. 31 or eqs. 32-34) with the Appendix C values
 under the PD of Fig. 3 (Kp = 0.01 I, Kd = 0.1 I), a step of the actuated
@@ -13,6 +13,7 @@ response are shown for both models.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from rrr3jax.reproduce.cases import (
@@ -30,25 +31,40 @@ from rrr3jax.reproduce.report import fmt_time, fmt_vec, save_comparison, tuned_s
 from rrr3jax.reproduce.tuned import WARM_LOSS, Tuned, tune_design
 
 PAPER_MODEL = dict(kind="paper", reading="eq31")
+"""The `[model]` of the paper's model, read as eq. 31."""
 FULL_TASK = dict(kind="full", formulation="task")
+"""The `[model]` of the full closed-chain model in its task-space formulation."""
 FULL_CONSTRAINED = dict(kind="full", formulation="constrained")
+"""The `[model]` of the full closed-chain model in its constrained formulation."""
 FULL_ITERATIONS = 30  # L-BFGS-B iterations at most for the full model (it needs about 20)
+TUNED_CASES = 5
+"""How many cases `tuned_cases` makes of the two tuned designs (for progress totals)."""
 
 
 def _tune(progress, label: str, **kwargs) -> Tuned:
-    progress(f"tuning {label} (L-BFGS through the simulation) ...")
     design = tune_design(label=label, **kwargs)
-    progress(
-        f"        Kp = {design.kp:.4g}, Kd = {design.kd:.4g} after {design.evaluations} "
-        f"evaluations, loss {design.initial_loss:.4g} -> {design.loss:.4g}, "
-        f"{design.seconds:.1f} s"
-    )
+    if progress is not None:
+        progress(
+            f"tuned {label}: Kp = {design.kp:.4g}, Kd = {design.kd:.4g} after "
+            f"{design.evaluations} evaluations, loss {design.initial_loss:.4g} -> "
+            f"{design.loss:.4g}, {design.seconds:.1f} s"
+        )
     return design
 
 
-def tuned_designs(home_theta, progress=print) -> list[Tuned]:
+def tuned_designs(home_theta, progress: Callable[[str], None] | None = None) -> list[Tuned]:
     """The paper model tuned from the printed gains, then the full model (task
-    formulation) tuned from the paper model's result."""
+    formulation) tuned from the paper model's result.
+
+    Args:
+      home_theta: (3,) actuated joint angles of canonical-1 at home [rad]
+        (`home_joint_angles()`); the full model's step starts there.
+      progress: called on the host after each tuning with one line saying what it
+        found; None for none.
+
+    Returns:
+      The two `Tuned` designs: the paper model's, then the full model's.
+    """
     paper = _tune(
         progress,
         "paper model (eq. 31), PD + gravity compensation, from the printed gains",
@@ -75,7 +91,14 @@ def tuned_designs(home_theta, progress=print) -> list[Tuned]:
 
 
 def on_model(design: Tuned, suffix: str, label: str, model: dict, target) -> Case:
-    """The case of `design`'s gains applied to another model."""
+    """The case of `design`'s gains applied to another model.
+
+    Args:
+      design: a tuned design. suffix: added to its case's name (`<name>_on_<suffix>`).
+      label: the other model's words in the case's label.
+      model: the other model's `[model]` table (e.g. `FULL_CONSTRAINED`).
+      target: (3,) the set point of the actuated joints on that model [rad].
+    """
     controller = dict(design.case.controller, target_joints=list(target))
     return Case(
         name=f"{design.case.name}_on_{suffix}",
@@ -89,7 +112,13 @@ def on_model(design: Tuned, suffix: str, label: str, model: dict, target) -> Cas
 
 
 def tuned_cases(designs: list[Tuned], home_theta) -> list[Case]:
-    """Every tuned design on the paper model and on both formulations of the full model."""
+    """Every tuned design on the paper model and on both formulations of the full model
+    (`TUNED_CASES` cases).
+
+    Args:
+      designs: the two designs of `tuned_designs`.
+      home_theta: (3,) actuated joint angles at home [rad].
+    """
     paper, full = designs
     full_target = home_theta + STEP
     return [
@@ -101,22 +130,41 @@ def tuned_cases(designs: list[Tuned], home_theta) -> list[Case]:
     ]
 
 
-def reproduce_paper(out_dir: Path, progress=print) -> Path:
-    """Runs every case, writes CSVs, PNGs and `report.md` into `out_dir`; returns the report."""
+def reproduce_paper(out_dir: Path, progress: Callable[[int, int, str], None] | None = None) -> Path:
+    """Runs every case, writes CSVs, PNGs and `report.md` into `out_dir`; returns the
+    report's path.
+
+    Args:
+      out_dir: an existing folder.
+      progress: called on the host after each step (the two tunings, then every case)
+        as `progress(done, total, line)`: steps done so far, steps in all, and one line
+        saying what the step found; None for none. Prints nothing itself.
+    """
     start = time.perf_counter()
     home_theta = home_joint_angles()
-    designs = tuned_designs(home_theta, progress)
-    cases = paper_cases() + full_cases(home_theta) + tuned_cases(designs, home_theta)
+    cases = paper_cases() + full_cases(home_theta)
+    total = 2 + len(cases) + TUNED_CASES
+    done = 0
+
+    def step(line: str) -> None:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done, total, line)
+
+    designs = tuned_designs(home_theta, step)
+    cases += tuned_cases(designs, home_theta)
+    total = done + len(cases)
     results, curves, torques = {}, {}, {}
-    for index, case in enumerate(cases, start=1):
-        progress(f"[{index}/{len(cases)}] {case.label} ({case.duration:g} s simulated) ...")
+    for case in cases:
         arrays, summary, seconds = run_case(case, out_dir)
         results[case.name] = (case, summary)
         curves[case.name] = (arrays["t"], arrays["q"])
         torques[case.name] = arrays["tau"]
-        progress(
-            f"        settling {fmt_time(summary.settling_time)}, q(end) = "
-            f"{fmt_vec(summary.final_value)} rad, {seconds:.1f} s"
+        step(
+            f"{case.label} ({case.duration:g} s simulated): settling "
+            f"{fmt_time(summary.settling_time)}, q(end) = {fmt_vec(summary.final_value)} rad, "
+            f"{seconds:.1f} s"
         )
     save_comparison(out_dir, curves)
     return write_report(

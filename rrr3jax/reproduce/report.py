@@ -20,10 +20,13 @@ from rrr3jax.reproduce.tuned import RESPONSE_LOSS, TUNING_HORIZON, WARM_LOSS
 
 
 def fmt_time(value: float) -> str:
+    """A settling time [s] for the report: `0.4 s`, or never where it is infinite."""
     return "never (outside the band at the end)" if not np.isfinite(value) else f"{value:.3g} s"
 
 
 def fmt_vec(values, digits: int = 4) -> str:
+    """A vector, e.g. (3,) joint angles, as `(v1, v2, v3)` with `digits` significant
+    digits."""
     return "(" + ", ".join(f"{v:.{digits}g}" for v in np.asarray(values)) + ")"
 
 
@@ -64,9 +67,10 @@ def _settling_chain(summaries: dict) -> str:
 
 def save_comparison(out_dir: Path, curves: dict[str, tuple[np.ndarray, np.ndarray]]) -> Path:
     """One figure: q_1 of every case over the whole horizon, with the 2% band of the step."""
-    from rrr3jax.plotting import plt
+    from matplotlib.figure import Figure
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    fig = Figure(figsize=(7.5, 4.2))
+    ax = fig.subplots()
     for name, (t, q) in curves.items():
         ax.plot(t, q[:, 0], label=name)
     ax.axhspan(0.98 * STEP, 1.02 * STEP, color="0.85", label="2% band of the step")
@@ -79,7 +83,6 @@ def save_comparison(out_dir: Path, curves: dict[str, tuple[np.ndarray, np.ndarra
     fig.tight_layout()
     path = out_dir / "compare_q1.png"
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
