@@ -1,6 +1,16 @@
-"""The values a sweep sets: a `Batch` of elements, made by `grid` (the product of
-axes) or `samples` (explicit rows), for leaves addressed by dotted names
-(`rrr3jax.leaves`)."""
+"""The values a sweep sets: a `Batch` of elements, made by `grid` or `samples`.
+
+`grid` takes the product of axes, `samples` explicit rows, for leaves addressed
+by dotted names (`rrr3jax.leaves`).
+
+Examples:
+  >>> from rrr3jax.batches import grid
+  >>> batch = grid({"gains.kp[0]": [0.01, 0.02, 0.04], "inertia.platform_mass": [0.3, 0.6]})
+  >>> batch.shape, batch.size
+  ((3, 2), 6)
+  >>> [v.tolist() for v in batch.rows(0, 3)]
+  [[0.01, 0.01, 0.02], [0.3, 0.6, 0.3]]
+"""
 
 from __future__ import annotations
 
@@ -61,7 +71,14 @@ def _checked_values(name: str, values, what: str) -> np.ndarray:
 
 
 def grid(axes: Mapping[str, Any]) -> Batch:
-    """The product of grid axes `{name: values (count,) or (count, *leaf_shape)}`."""
+    """The product of grid axes, the first name varying slowest.
+
+    Args:
+      axes: `{dotted name: values (count,) or (count, *leaf_shape)}`.
+
+    Raises:
+      ValueError: for no axes, an empty axis or a value that is not finite.
+    """
     if not axes:
         raise ValueError("an empty grid: give at least one name and its values")
     names = tuple(axes)
@@ -69,7 +86,14 @@ def grid(axes: Mapping[str, Any]) -> Batch:
 
 
 def samples(columns: Mapping[str, Any]) -> Batch:
-    """Explicit samples `{name: values (size,) or (size, *leaf_shape)}`, row i together."""
+    """Explicit samples: element i takes row i of every name.
+
+    Args:
+      columns: `{dotted name: values (size,) or (size, *leaf_shape)}`, of one size.
+
+    Raises:
+      ValueError: for no names, an empty or non-finite column, or unequal sizes.
+    """
     if not columns:
         raise ValueError("no samples: give at least one name and its values")
     names = tuple(columns)

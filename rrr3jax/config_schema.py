@@ -1,7 +1,10 @@
-"""The config format, key by key: every key described once (its type, shape, bounds,
-default, and the `kind` it applies to) in the tables `_SECTIONS` and `_TRAJECTORY`, and
-the reader that checks a parsed TOML document against them (`parse_document`), raising
-`ConfigError` with a one-line message that names the dotted key, the value and the fix.
+"""The config format, key by key, and the reader that checks a document against it.
+
+Every key is described once (its type, shape, bounds, default, and the `kind` it
+applies to) in the tables `_SECTIONS` and `_TRAJECTORY`; `parse_document` checks a
+parsed TOML document against them, raising `ConfigError` with a one-line message
+that names the dotted key, the value and the fix. The packaged robots
+(`rrr3jax/robots/canonical-1.toml`) show every section.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ class ConfigError(ValueError):
 def _integrator_names() -> tuple[str, ...]:
     try:
         from rrr3jax.integrators import NAMES
-    except ImportError:  # the integrators package is younger than this module
+    except ImportError:  # fall back to the names the package ships with
         return ("euler", "heun", "rk4", "semi_implicit_euler")
     return tuple(sorted(NAMES))
 
@@ -232,7 +235,17 @@ def _parse_table(data, fields: dict[str, _Key], prefix: str, base_dir: Path) -> 
 
 
 def parse_document(data, base_dir: Path) -> dict:
-    """Every section of a parsed TOML document, checked and with defaults filled in:
-    `{section: {key: value}}`, numbers as floats or read-only float64 arrays, paths
-    resolved against `base_dir`; `ConfigError` on any unknown, missing or invalid key."""
+    """Every section of a parsed TOML document, checked and with defaults filled in.
+
+    Args:
+      data: the document, as `tomllib.load` returns it.
+      base_dir: the folder relative paths are resolved against.
+
+    Returns:
+      `{section: {key: value}}`: numbers as floats or read-only float64 arrays of the
+      key's shape, paths absolute, keys that do not apply None.
+
+    Raises:
+      ConfigError: on any unknown, missing or invalid key.
+    """
     return _parse_value(data, _Key("table", fields=_TOP), "", base_dir)

@@ -13,9 +13,11 @@ class Event(NamedTuple):
     """Something that happened between two saved samples.
 
     Attributes:
-      index: the first sample after it. time: its time [s].
+      index: the first sample after it.
+      time: that sample's time [s].
       kind: "type I" (working mode changed), "type II" (assembly mode changed) or
-        "stop" (the model status left OK). text: what happened, in words.
+        "stop" (the model status left OK).
+      text: what happened, in words.
     """
 
     index: int
@@ -25,7 +27,16 @@ class Event(NamedTuple):
 
 
 def find_events(arrays: dict[str, np.ndarray]) -> list[Event]:
-    """Working-mode and assembly-mode changes and the stop of one trajectory, by time."""
+    """Working-mode and assembly-mode changes and the stop of one trajectory, by time.
+
+    Args:
+      arrays: the saved samples of one trajectory (`rrr3jax.results.trajectory_arrays`
+        or `load_npz`): at least `t` (N,), `working_modes` (N, 3), `assembly_sign`
+        (N,) and `status` (N,).
+
+    Returns:
+      The `Event`s, sorted by sample.
+    """
     t = arrays["t"]
     events = []
     modes = np.asarray(arrays["working_modes"]).astype(int)

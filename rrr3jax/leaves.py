@@ -1,6 +1,8 @@
-"""A problem's leaves addressed by dotted names (`gains.kp[0]`, `inertia.platform_mass`):
-where a name points in `Problem.arguments()`, how to set it in a batch of copies, and
-the reference's joint angles recomputed after a swept geometry or pose."""
+"""A problem's leaves addressed by dotted names (`gains.kp[0]`, `inertia.platform_mass`).
+
+Where a name points in `Problem.arguments()`, how to set it in a batch of copies,
+and the reference's joint angles recomputed after a swept geometry or pose.
+"""
 
 from __future__ import annotations
 
@@ -23,7 +25,16 @@ _NAME = re.compile(r"^\s*([A-Za-z_][\w.]*?)\s*(?:\[\s*([\d\s,]+)\])?\s*$")
 
 
 class Leaf(NamedTuple):
-    """Where a dotted name points in `Problem.arguments()`."""
+    """Where a dotted name points in `Problem.arguments()`.
+
+    Attributes:
+      name: the full name, indexed where given (`gains.kp[0]`).
+      argument: position in `Problem.arguments()`.
+      path: field names from that argument down to the leaf.
+      index: index into the leaf, () for all of it.
+      shape: shape of the indexed part (what one value must have).
+      dtype: the leaf's dtype.
+    """
 
     name: str
     argument: int
@@ -47,12 +58,24 @@ def _catalog(problem: Problem) -> dict[str, tuple[int, tuple[str, ...]]]:
 
 
 def leaf_names(problem: Problem) -> tuple[str, ...]:
-    """The dotted names `sweep` accepts for this problem."""
+    """The dotted names `rrr3jax.sweep` accepts for this problem (each may be indexed)."""
     return tuple(_catalog(problem))
 
 
 def resolve(problem: Problem, name: str) -> Leaf:
-    """Where `name` points; `ValueError` listing the valid names if nowhere."""
+    """Where a dotted name points in `problem`.
+
+    Args:
+      problem: the problem whose leaves are addressed.
+      name: a dotted name, optionally indexed (`gains.kp[0]`); a unique last part
+        (`kp`) or a `params.` prefix is accepted too.
+
+    Returns:
+      The `Leaf`.
+
+    Raises:
+      ValueError: for an unknown name (listing the valid ones) or an index out of range.
+    """
     catalog = _catalog(problem)
     match = _NAME.match(name)
     base = match.group(1) if match else name
@@ -84,7 +107,14 @@ def resolve(problem: Problem, name: str) -> Leaf:
 
 
 def set_leaf(node, path: tuple[str, ...], leaf: Leaf, value: np.ndarray):
-    """`node` with the leaf at `path` (batched, (n, ...)) set to `value` (n, ...) at its index."""
+    """A copy of `node` with the batched leaf (n, ...) at `path` set to `value` (n, ...).
+
+    Args:
+      node: a pytree of NamedTuples whose leaves carry a leading batch axis n.
+      path: field names down to the leaf.
+      leaf: the `Leaf` (its `index` picks the part set).
+      value: (n, *leaf.shape) one value per element of the batch.
+    """
     if path:
         return node._replace(**{path[0]: set_leaf(getattr(node, path[0]), path[1:], leaf, value)})
     node = np.array(node)  # a writable copy
@@ -101,7 +131,7 @@ def _joint_angles(model, params, pose):
 
 
 def refresh_reference(model, params, reference):
-    """The reference with its joint angles recomputed from its pose for `params`.
+    """`reference` with its joint angles recomputed from its pose for `params`.
 
     As in `rrr3jax.problem.build_reference`: the paper model's pose set points are
     deviations from its linearization pose, its joint angles deviations too.

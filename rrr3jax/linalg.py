@@ -1,8 +1,16 @@
 """Closed-form small linear algebra for the hot loop.
 
-Batched `jnp.linalg` on 2x2/3x3 matrices is slow on CPU and its batched
-factorizations were seen to deadlock XLA's CPU thread pool at large batch
-(STYLE.md), so these are written out by hand.
+Batched `jnp.linalg` on 2x2/3x3 matrices is slow on CPU (JAX issue #11321), and
+its batched factorizations were seen to deadlock XLA's CPU thread pool at large
+batch, so these are written out by hand. Every function is for one matrix;
+`jax.vmap` them over a batch.
+
+Examples:
+  >>> import jax.numpy as jnp
+  >>> from rrr3jax.linalg import solve3
+  >>> m = jnp.array([[2.0, 0.0, 0.0], [0.0, 4.0, 0.0], [1.0, 0.0, 1.0]])
+  >>> solve3(m, jnp.array([2.0, 4.0, 3.0])).tolist()
+  [1.0, 1.0, 2.0]
 """
 
 from __future__ import annotations
@@ -17,7 +25,7 @@ def det2(m: Array) -> Array:
 
 
 def solve2(m: Array, b: Array) -> Array:
-    """Solves the (2, 2) system `m x = b` by Cramer's rule; `b` is (2,) or (2, k)."""
+    """Solves the (2, 2) system `m x = b` by Cramer's rule; `b` and `x` are (2,) or (2, k)."""
     adj = jnp.array([[m[1, 1], -m[0, 1]], [-m[1, 0], m[0, 0]]])
     return (adj @ b) / det2(m)
 
@@ -42,7 +50,7 @@ def inv3(m: Array) -> Array:
 
 
 def solve3(m: Array, b: Array) -> Array:
-    """Solves the (3, 3) system `m x = b`; `b` is (3,) or (3, k)."""
+    """Solves the (3, 3) system `m x = b` through the adjugate; `b`, `x` are (3,) or (3, k)."""
     cof = cofactor3(m)
     return (cof.T @ b) / jnp.dot(m[0], cof[0])
 
@@ -61,7 +69,7 @@ def _cholesky(m: Array) -> list[list[Array]]:
 
 
 def cholesky_min_pivot(m: Array) -> Array:
-    """Smallest diagonal entry of the Cholesky factor of SPD `m` (NaN where not SPD)."""
+    """Smallest diagonal entry () of the Cholesky factor of SPD `m` (n, n) (NaN where not SPD)."""
     lower = _cholesky(m)
     return jnp.min(jnp.stack([lower[i][i] for i in range(m.shape[0])]))
 
@@ -69,7 +77,7 @@ def cholesky_min_pivot(m: Array) -> Array:
 def cholesky_solve(m: Array, b: Array) -> Array:
     """Solves `m x = b` for a small symmetric positive definite `m` (n, n), n static.
 
-    An unrolled Cholesky factorization and two triangular sweeps; `b` is (n,).
+    An unrolled Cholesky factorization and two triangular sweeps; `b` and `x` are (n,).
     """
     n = m.shape[0]
     lower = _cholesky(m)

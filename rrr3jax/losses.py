@@ -47,7 +47,7 @@ TERMS = ("ise", "itae", "effort", "overshoot", "torque_limit", "settling", "stat
 
 
 def reference_angles(trajectory: Trajectory, reference, params: RobotParams) -> Array:
-    """The reference's joint angles `r(t)` (N, 3) [rad] at the saved samples."""
+    """The reference's joint angles `r(t)` (N, 3) [rad] at the saved samples `trajectory.t`."""
     return jax.vmap(lambda t: reference.joints(params, t).value)(trajectory.t)
 
 
@@ -57,8 +57,17 @@ def _soft_positive(x: Array, softness) -> Array:
 
 
 def overshoot(t: Array, theta: Array, target: Array, band: float, softness: float) -> Array:
-    """`int sum_j [k softplus(s_j / k)]^2 dt` [s] over samples `t` (N,), angles (N, 3),
-    target (N, 3) (its last row is the final target); see the module docstring."""
+    """Smooth overshoot penalty () [s]: `int sum_j [k softplus(s_j / k)]^2 dt`.
+
+    See the module docstring.
+
+    Args:
+      t: (N,) sample times [s].
+      theta: (N, 3) joint angles [rad].
+      target: (N, 3) reference angles [rad]; its last row is the final target.
+      band: joints whose step is at most `band` times the largest are left out.
+      softness: `k`, the smoothing as a fraction of the step.
+    """
     delta, step = step_of(target[-1], theta[0])
     stepped = jnp.abs(delta) > band * step
     signed = (theta - target[-1]) / jnp.where(stepped, delta, 1.0)
@@ -67,8 +76,17 @@ def overshoot(t: Array, theta: Array, target: Array, band: float, softness: floa
 
 
 def torque_limit(t: Array, tau: Array, limit: Array, scale: float, softness: float) -> Array:
-    """`int sum_j [k softplus((|tau_j| - limit_j) / k) / scale]^2 dt` [s], `k = softness
-    limit_j`, for torques (N, 3) [N m] and limits (3,) [N m] (inf: no penalty)."""
+    """Smooth torque-limit penalty () [s]; see the module docstring.
+
+    `int sum_j [k softplus((|tau_j| - limit_j) / k) / scale]^2 dt`, `k = softness limit_j`.
+
+    Args:
+      t: (N,) sample times [s].
+      tau: (N, 3) torques [N m].
+      limit: (3,) limits [N m]; inf for no penalty.
+      scale: the torque that counts as 1 [N m].
+      softness: `k / limit_j`, the smoothing as a fraction of the limit.
+    """
     finite = jnp.isfinite(limit)
     safe_limit = jnp.where(finite, limit, 1.0)
     excess = _soft_positive(jnp.abs(tau) - safe_limit, softness * safe_limit) / scale
@@ -76,11 +94,20 @@ def torque_limit(t: Array, tau: Array, limit: Array, scale: float, softness: flo
 
 
 def settling_time(t: Array, theta: Array, target: Array, band: float, softness: float) -> Array:
-    """Smooth settling time `T_s` () [s] of angles (N, 3) to a target (N, 3); see the
-    module docstring. For a response that leaves its band once it is the 2% settling
-    time of `rrr3jax.metrics` to about the time the error takes to cross the soft
-    edge (`softness` of the band): within `0.1 tc` for `exp(-t / tc)`, 0.4% late
-    for a critically damped step sampled at 1 ms."""
+    """Smooth settling time `T_s` () [s]; see the module docstring.
+
+    For a response that leaves its band once it is the 2% settling time of
+    `rrr3jax.metrics` to about the time the error takes to cross the soft edge
+    (`softness` of the band): within `0.1 tc` for `exp(-t / tc)`, 0.4% late for a
+    critically damped step sampled at 1 ms.
+
+    Args:
+      t: (N,) sample times [s].
+      theta: (N, 3) joint angles [rad].
+      target: (N, 3) reference angles [rad]; its last row is the final target.
+      band: half-width of the settling band as a fraction of the step.
+      softness: width of the soft band edge as a fraction of the band.
+    """
     _, step = step_of(target[-1], theta[0])
     width = band * jnp.where(step > 0, step, 1.0)
     # the largest joint error, smoothed over a tenth of the band edge (biased up by at
@@ -148,7 +175,13 @@ class Loss:
         return {name: getattr(self, name) for name in TERMS}
 
     def terms(self, trajectory: Trajectory, reference, params: RobotParams) -> dict[str, Array]:
-        """Every term () of one trajectory (N saved samples), by name."""
+        """Every term () of one trajectory, by name (`TERMS`).
+
+        Args:
+          trajectory: one (unbatched) `Trajectory` of N saved samples.
+          reference: the reference it tracked (its `joints` give `r(t)`).
+          params: the robot the reference is evaluated for.
+        """
         t, theta = trajectory.t, trajectory.theta
         target = reference_angles(trajectory, reference, params)
         integrals = error_integrals(t, (target - theta) / self.error_scale)
@@ -169,6 +202,6 @@ class Loss:
         )
 
     def __call__(self, trajectory: Trajectory, reference, params: RobotParams) -> Array:
-        """The weighted sum () of the terms."""
+        """The weighted sum () of the terms of one trajectory (arguments as for `terms`)."""
         terms = self.terms(trajectory, reference, params)
         return sum(weight * terms[name] for name, weight in self.weights().items())

@@ -57,7 +57,15 @@ class ErrorIntegrals(NamedTuple):
 
 
 def trapezoid(t: Array, values: Array) -> Array:
-    """Trapezoid rule `int values dt` () over samples `t` (N,) of `values` (N,)."""
+    """Trapezoid rule `int values dt` () over samples `t` (N,) [s] of `values` (N,).
+
+    Examples:
+      >>> import jax.numpy as jnp
+      >>> from rrr3jax.metrics import trapezoid
+      >>> t = jnp.linspace(0.0, 1.0, 11)
+      >>> round(float(trapezoid(t, t**2)), 6)
+      0.335
+    """
     return jnp.sum(0.5 * (values[1:] + values[:-1]) * jnp.diff(t))
 
 
@@ -142,11 +150,17 @@ def _settling_time(t: Array, distance: Array, band, hold) -> Array:
 
 
 def step_of(final_target: Array, initial: Array) -> tuple[Array, Array]:
-    """`(delta (3,), S ())`: the step `r_final - y0` [rad] and its size `max_j |delta_j|`,
-    both 0 where `S` is within rounding of `r_final`, `64 eps (1 + max_j |r_final_j|)`
-    (a robot that starts on its target: the initial angles, rebuilt by inverse
-    kinematics, may differ from the target's by an ulp, and a step of an ulp would
-    scale the step metrics and losses by 1e16)."""
+    """`(delta (3,), S ())`: the step `r_final - y0` [rad] and its size `max_j |delta_j|`.
+
+    Both are 0 where `S` is within rounding of `r_final`, `64 eps (1 + max_j
+    |r_final_j|)`: for a robot that starts on its target the initial angles, rebuilt
+    by inverse kinematics, may differ from the target's by an ulp, and a step of an
+    ulp would scale the step metrics and losses by 1e16.
+
+    Args:
+      final_target: (3,) the final joint target `r_final` [rad].
+      initial: (3,) the initial joint angles `y0` [rad].
+    """
     delta = final_target - initial
     rounding = 64 * jnp.finfo(delta.dtype).eps * (1 + jnp.max(jnp.abs(final_target)))
     delta = jnp.where(jnp.max(jnp.abs(delta)) > rounding, delta, jnp.zeros_like(delta))
@@ -160,7 +174,7 @@ def response_metrics(
     rise_levels=(0.1, 0.9),
     hold: float = 0.1,
 ) -> ResponseMetrics:
-    """Metrics of one joint-space response.
+    """Metrics of one joint-space response (definitions in the module docstring).
 
     Args:
       trajectory: one (unbatched) `Trajectory` with N saved samples.
@@ -169,6 +183,9 @@ def response_metrics(
       rise_levels: fractions of the step between which the rise time is taken.
       hold: fraction of the horizon a response must end inside the band to count
         as settled.
+
+    Returns:
+      The `ResponseMetrics`, () each.
     """
     t, theta = trajectory.t, trajectory.theta
     target = jnp.broadcast_to(target, theta.shape)

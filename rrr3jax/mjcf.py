@@ -130,8 +130,12 @@ def _assembly(geometry, pose, pose_rate):
 def assembled_state(
     params: RobotParams, pose: ArrayLike, pose_rate: ArrayLike = (0.0, 0.0, 0.0)
 ) -> tuple[np.ndarray, np.ndarray]:
-    """`(q, qdot)` (9,), (9,) in `(theta, psi, X)` ordering of the configuration at `pose`
-    (3,) moving at `pose_rate` (3,), in the working modes of `params.geometry`.
+    """`(q (9,), qdot (9,))` in `(theta, psi, X)` ordering of the configuration at a pose.
+
+    Args:
+      params: the robot; its geometry's working modes pick the chains.
+      pose: (3,) platform pose (x [m], y [m], phi [rad]).
+      pose_rate: (3,) platform twist `(xdot [m/s], ydot [m/s], phidot [rad/s])`.
 
     Raises:
       ValueError: where a platform joint is out of reach of its chain.

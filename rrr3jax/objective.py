@@ -1,6 +1,8 @@
-"""The tuning objective: the optimizer's variables `z` mapped to gains and controller
-fields (`Parametrization`), every scenario simulated with them (`batch_rollout`), and
-the weighted mean of a `Loss` over the scenarios (`objective`).
+"""The tuning objective: the weighted mean of a `Loss` over scenarios, in the tuned variables.
+
+The optimizer's variables `z` are mapped to gains and controller fields
+(`Parametrization`), every scenario is simulated with them (`batch_rollout`), and
+`objective` averages the `Loss` over the scenarios.
 
 `forward_gradient` makes the reverse-mode derivative of such a function out of one
 forward-mode derivative per variable.
@@ -58,8 +60,12 @@ class Parametrization:
     positivity: str = "log"
 
     def validate(self, gains: Gains, controller) -> None:
-        """Raises `ValueError` (one line, starting "tune:") for an unknown gain, field or
-        positivity, nothing to tune, or starting gains that are not positive."""
+        """Checks the parametrization against a problem's gains and controller.
+
+        Raises:
+          ValueError: one line, starting "tune:", for an unknown gain, field or
+            positivity, nothing to tune, or starting gains that are not positive.
+        """
         unknown = [g for g in self.gains if g not in GAIN_NAMES]
         if unknown:
             raise ValueError(f"tune: unknown gain(s) {unknown}; tune a subset of {GAIN_NAMES}")
@@ -87,13 +93,19 @@ class Parametrization:
                 )
 
     def positive(self, z: jax.Array) -> jax.Array:
+        """Gains `k > 0` of variables `z` (any shape): `exp z` or `softplus z`."""
         return jnp.exp(z) if self.positivity == "log" else jax.nn.softplus(z)
 
     def unconstrained(self, k: jax.Array) -> jax.Array:
+        """Variables `z` of gains `k > 0` (any shape): the inverse of `positive`."""
         return jnp.log(k) if self.positivity == "log" else k + jnp.log(-jnp.expm1(-k))
 
     def initial(self, gains: Gains, controller) -> dict:
-        """The variables `z` of the problem's gains and controller."""
+        """The variables `z` of the problem's gains and controller.
+
+        Returns:
+          `{gain name: (3,), or (1,) with tie_joints; "controller": {field: array}}`.
+        """
         z = {}
         for name in self.gains:
             k = jnp.asarray(getattr(gains, name))
@@ -115,8 +127,10 @@ class Parametrization:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class ProblemParts:
-    """The parts of a `Problem` a tuning step reads, as a pytree (a jit argument):
-    arrays are leaves, the rollout's static options are static."""
+    """The parts of a `Problem` a tuning step reads, as a pytree (a jit argument).
+
+    Arrays are leaves; the rollout's static options (`static`, sorted pairs) are static.
+    """
 
     model: Any
     controller: Any
@@ -127,6 +141,7 @@ class ProblemParts:
 
     @classmethod
     def of(cls, problem: Problem) -> ProblemParts:
+        """The parts of `problem`, `dt` as an array of the problem's float dtype."""
         return cls(
             problem.model,
             problem.controller,
@@ -137,6 +152,7 @@ class ProblemParts:
         )
 
     def options(self) -> dict:
+        """The static keyword arguments of `rollout`, as `Problem.options` gives them."""
         return dict(self.static)
 
 
@@ -147,7 +163,18 @@ def batch_rollout(
     controller,
     checkpoint=False,
 ) -> Trajectory:
-    """`rollout` of every scenario (vmapped) with the given gains and controller."""
+    """`rollout` of every scenario (vmapped) with the given gains and controller.
+
+    Args:
+      problem: the model, actuation, `dt` and static options.
+      scenarios: B situations (leading axis B on every leaf).
+      gains: the `Gains`, shared by every scenario.
+      controller: the controller, shared by every scenario.
+      checkpoint: as for `rollout`.
+
+    Returns:
+      The `Trajectory` of every scenario, each leaf with a leading axis B.
+    """
     run = lambda reference, params, pose, rate: rollout(  # noqa: E731
         problem.model,
         controller,
@@ -167,7 +194,7 @@ def batch_rollout(
 
 
 def scenario_terms(loss: Loss, trajectories: Trajectory, scenarios: Scenarios) -> dict:
-    """Every loss term of every scenario, (B,) each."""
+    """Every loss term of every scenario, `{name: (B,)}` (see `Loss.terms`)."""
     return jax.vmap(loss.terms)(trajectories, scenarios.reference, scenarios.params)
 
 
@@ -179,7 +206,16 @@ def objective(
     parametrization: Parametrization,
     checkpoint: bool = False,
 ) -> jax.Array:
-    """The weighted mean over `scenarios` of `loss` () at variables `z`."""
+    """The weighted mean () over `scenarios` of `loss` at variables `z`.
+
+    Args:
+      z: the optimizer's variables (see `Parametrization.initial`).
+      problem: the model, gains, controller, actuation, `dt` and static options.
+      loss: the `Loss`.
+      scenarios: B situations and their weights.
+      parametrization: how `z` maps to gains and controller fields.
+      checkpoint: as for `rollout`.
+    """
     gains, controller = parametrization.apply(z, problem.gains, problem.controller)
     trajectories = batch_rollout(problem, scenarios, gains, controller, checkpoint)
     per_scenario = jax.vmap(loss)(trajectories, scenarios.reference, scenarios.params)
@@ -187,9 +223,17 @@ def objective(
 
 
 def forward_gradient(f: Callable) -> Callable:
-    """`f(z, data) -> ()` whose reverse-mode derivative in `z` is made in forward mode:
-    one `jax.jvp` per scalar of `z` (mapped with `lax.map`, so the simulation is
-    traced once), the value taken from the first. `data` gets no derivative."""
+    """`f(z, data) -> ()` whose reverse-mode derivative in `z` is made in forward mode.
+
+    One `jax.jvp` per scalar of `z` (mapped with `lax.map`, so the simulation is
+    traced once), the value taken from the first; `data` gets no derivative.
+
+    Args:
+      f: `f(z, data) -> ()`, `z` a pytree of arrays.
+
+    Returns:
+      `g(z, data)`, equal to `f`, with a `jax.custom_vjp`.
+    """
 
     @jax.custom_vjp
     def g(z, data):

@@ -1,9 +1,18 @@
 """Robot parameters of the planar 3RRR as pytrees of array leaves.
 
 Every length, position, inertia and the gravity vector is a leaf, so any of
-them can be swept with `jax.vmap` or differentiated with `jax.grad`. The
-conventions are those of `shared/REFERENCE_ROBOT.md`: pose `X = (x, y, phi)`,
-`theta_i` the absolute angle of the proximal link `A_i -> B_i`.
+them can be swept with `jax.vmap` or differentiated with `jax.grad`.
+Conventions (those of the packaged robots, `rrr3jax/robots/canonical-1.toml`):
+SI units, the robot in the world xy plane, pose `X = (x, y, phi)` of the
+platform reference point and orientation, `theta_i` the absolute angle of the
+proximal link `A_i -> B_i` from the x axis, `psi_i` that of the distal link
+`B_i -> C_i`.
+
+Examples:
+  >>> from rrr3jax import robots
+  >>> params = robots.load("canonical-1").params
+  >>> params.geometry.base.shape, params.geometry.proximal_length.tolist()
+  ((3, 2), [0.4, 0.4, 0.4])
 """
 
 from __future__ import annotations
@@ -81,7 +90,17 @@ class RobotParams(NamedTuple):
 
 
 def uniform_rod_inertia(mass: Array, length: Array) -> Array:
-    """Inertia of a uniform rod about its centre: `m L^2 / 12` [kg m^2]."""
+    """Inertia of a uniform rod about its centre: `m L^2 / 12` [kg m^2].
+
+    Args:
+      mass: rod mass(es) [kg], any shape.
+      length: rod length(s) [m], broadcasting with `mass`.
+
+    Examples:
+      >>> from rrr3jax.params import uniform_rod_inertia
+      >>> round(float(uniform_rod_inertia(0.2, 0.4)), 6)
+      0.002667
+    """
     return mass * length**2 / 12.0
 
 
@@ -107,8 +126,38 @@ def make_params(
     """Builds `RobotParams` from Python numbers or arrays.
 
     Link inertias default to uniform rods (`m L^2 / 12` about the centre of
-    mass). Shapes are those of `Geometry` and `Inertia`; values are not
-    validated here (see `rrr3jax.config` for the checked route).
+    mass). Values are not validated here (`rrr3jax.config` is the checked route).
+
+    Args:
+      base: (3, 2) base joints `A_i` [m].
+      platform: (3, 2) platform joints `c_i` in the platform frame [m].
+      proximal_length, distal_length: (3,) `l1_i`, `l2_i` [m].
+      working_modes: (3,) elbow signs, +1 or -1.
+      rotor: (3,) actuator inertias `D_q` [kg m^2].
+      proximal_mass, distal_mass: (3,) link masses [kg].
+      platform_mass: () `m_p` [kg].
+      platform_inertia: () `I_zz` about the reference point [kg m^2].
+      joint_damping: (3,) viscous friction at the actuated joints [N m s / rad].
+      proximal_com, distal_com: (3,) centres of mass as fractions of the link lengths [-].
+      proximal_inertia, distal_inertia: (3,) link inertias about their centres of mass
+        [kg m^2], or None for uniform rods.
+      gravity: (2,) [m / s^2].
+      dtype: float dtype of every leaf (default: JAX's default float).
+
+    Returns:
+      The `RobotParams`, every leaf an array of `dtype`.
+
+    Examples:
+      >>> from rrr3jax.params import make_params
+      >>> params = make_params(
+      ...     base=[[0.0, 0.0], [1.5, 0.0], [0.75, 1.2990381]],
+      ...     platform=[[-0.3, -0.17320508], [0.3, -0.17320508], [0.0, 0.34641016]],
+      ...     proximal_length=[0.4, 0.4, 0.4],
+      ...     distal_length=[0.4, 0.4, 0.4],
+      ...     proximal_mass=[0.2, 0.2, 0.2],
+      ... )
+      >>> [round(float(i), 6) for i in params.inertia.proximal_inertia]
+      [0.002667, 0.002667, 0.002667]
     """
     dtype = dtype or jnp.result_type(float)
 
@@ -146,6 +195,14 @@ def make_params(
 
 
 def with_working_modes(params: RobotParams, working_modes) -> RobotParams:
-    """Returns `params` with other elbow signs (3,) of +-1."""
+    """`params` with other elbow signs.
+
+    Args:
+      params: the robot.
+      working_modes: (3,) elbow sign of each chain, +1 or -1 (see `Geometry`).
+
+    Returns:
+      A copy of `params` whose `geometry.working_modes` are `working_modes`.
+    """
     modes = jnp.asarray(working_modes, dtype=params.geometry.working_modes.dtype)
     return params._replace(geometry=params.geometry._replace(working_modes=modes))

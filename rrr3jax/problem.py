@@ -1,4 +1,12 @@
-"""From a `Config` to the objects `simulate` takes: model, controller, gains, reference."""
+"""From a `Config` to the objects `simulate` takes: model, controller, gains, reference.
+
+Examples:
+  >>> from rrr3jax import robots
+  >>> from rrr3jax.problem import build_problem
+  >>> problem = build_problem(robots.load("canonical-1"))
+  >>> type(problem.model).__name__, type(problem.controller).__name__, problem.num_steps
+  ('ConstrainedModel', 'NoTorque', 1000)
+"""
 
 from __future__ import annotations
 
@@ -29,7 +37,23 @@ from rrr3jax.simulate import Actuation, Trajectory, rollout, simulate
 
 @dataclasses.dataclass(frozen=True)
 class Problem:
-    """Everything one simulation needs; arguments of `rrr3jax.simulate.rollout`."""
+    """Everything one simulation needs: the arguments of `rrr3jax.simulate.rollout`.
+
+    Attributes:
+      model: the dynamics model.
+      controller: the controller.
+      params: the robot, `RobotParams`.
+      gains: the controller's `Gains`.
+      reference: what the controller tracks.
+      initial_pose: (3,) platform pose (x [m], y [m], phi [rad]) at t = 0.
+      initial_pose_rate: (3,) platform twist [m/s, m/s, rad/s] at t = 0.
+      actuation: torque saturation and sensor noise.
+      dt: integrator step [s].
+      num_steps: integrator steps.
+      save_every: steps per saved sample.
+      integrator: a name of `rrr3jax.integrators.NAMES`.
+      control: "continuous" or "sampled" (see `rollout`).
+    """
 
     model: object
     controller: object
@@ -46,7 +70,7 @@ class Problem:
     control: str
 
     def arguments(self) -> tuple:
-        """Positional array arguments of `rollout`, in order."""
+        """Positional arguments of `rollout`, in order (model and controller first)."""
         return (
             self.model,
             self.controller,
@@ -69,12 +93,17 @@ class Problem:
         )
 
     def run(self, jit: bool = True) -> Trajectory:
-        """Simulates the problem (jitted by default)."""
+        """Simulates the problem: `simulate` (jitted) by default, `rollout` with `jit=False`."""
         return (simulate if jit else rollout)(*self.arguments(), **self.options())
 
 
 def build_model(config: Config, dtype):
-    """The dynamics model a config names."""
+    """The dynamics model `[model]` names: `PaperModel`, `ConstrainedModel` or `TaskModel`.
+
+    Args:
+      config: the configuration.
+      dtype: float dtype of the paper model's linearization pose.
+    """
     model = config.model
     if model.kind == "paper":
         return PaperModel(jnp.asarray(model.linearization_pose, dtype), reading=model.reading)
@@ -87,10 +116,19 @@ def _joint_target(model, params, pose, dtype):
 
 
 def build_reference(config: Config, model, params, dtype):
-    """The reference of `[controller]`; without a target, hold the initial configuration.
+    """The reference of `[controller]`; without a target, the initial configuration held.
 
     The paper model's coordinates are deviations from its linearization pose (its
     observed pose is `X - X0`), so its pose set points are given as deviations too.
+
+    Args:
+      config: the configuration.
+      model: the model `build_model` made (its initial state gives the joint angles).
+      params: the robot, in `dtype`.
+      dtype: float dtype of the reference's leaves.
+
+    Raises:
+      ConfigError: for a trajectory with the paper model.
     """
     c = config.controller
     paper = isinstance(model, PaperModel)
@@ -120,7 +158,13 @@ def build_reference(config: Config, model, params, dtype):
 
 
 def build_controller(config: Config, model, dtype):
-    """The controller of `[controller]`."""
+    """The controller of `[controller]`; open loop reads its torque file here.
+
+    Args:
+      config: the configuration.
+      model: the model (held by gravity compensation and computed torque).
+      dtype: float dtype of an open-loop controller's samples.
+    """
     c = config.controller
     if c.kind == "none":
         return NoTorque()
@@ -135,7 +179,11 @@ def build_controller(config: Config, model, dtype):
 
 
 def build_problem(config: Config, dtype=None) -> Problem:
-    """A `Problem` from a config; `dtype` defaults to JAX's default float."""
+    """A `Problem` from a config, every array in `dtype` (default: JAX's default float).
+
+    The control mode is "sampled" where the config asks for sensor noise, else
+    "continuous".
+    """
     dtype = dtype or jnp.result_type(float)
     params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), config.params)
     model = build_model(config, dtype)

@@ -25,7 +25,11 @@ _COLUMN_NAMES = {
 
 
 def check_output_path(path: str | Path, force: bool) -> Path:
-    """Raises `ValueError` if `path` exists (without `force`) or its folder does not."""
+    """`path` as a `Path`, checked before anything is computed for it.
+
+    Raises:
+      ValueError: if `path` exists (without `force`) or its folder does not.
+    """
     path = Path(path)
     if not path.parent.is_dir():
         raise ValueError(f"{path}: the folder {path.parent} does not exist; create it first")
@@ -49,7 +53,7 @@ def _atomic_write(path: Path, write) -> None:
 
 
 def trajectory_arrays(trajectory: Trajectory) -> dict[str, np.ndarray]:
-    """The saved samples of a trajectory as NumPy arrays (final state left out)."""
+    """The saved samples of a trajectory as NumPy arrays, by field name (final state left out)."""
     return {
         name: np.asarray(value)
         for name, value in trajectory._asdict().items()
@@ -58,7 +62,11 @@ def trajectory_arrays(trajectory: Trajectory) -> dict[str, np.ndarray]:
 
 
 def save_npz(path: str | Path, trajectory: Trajectory, metadata: dict) -> None:
-    """Writes `trajectory` and JSON `metadata` to an npz file atomically."""
+    """Writes `trajectory` and JSON `metadata` to an npz file atomically.
+
+    The file holds one array per `Trajectory` field (its final state left out) and
+    `metadata`, a JSON string with `format` and `format_version` added.
+    """
     arrays = trajectory_arrays(trajectory)
     meta = dict(metadata, format=FORMAT, format_version=FORMAT_VERSION)
     path = Path(path)
@@ -71,7 +79,14 @@ def save_npz(path: str | Path, trajectory: Trajectory, metadata: dict) -> None:
 
 
 def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
-    """Reads an npz written by `save_npz`; `ValueError` if it is not one."""
+    """Reads an npz written by `save_npz`.
+
+    Returns:
+      `(arrays, metadata)`: the per-sample arrays by field name, and the metadata dict.
+
+    Raises:
+      ValueError: if the file is not one `save_npz` wrote (or lacks a field).
+    """
     path = Path(path)
     try:
         data = np.load(path, allow_pickle=False)
@@ -93,7 +108,10 @@ def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
 
 
 def csv_table(arrays: dict[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
-    """Column names and a 2-D table of the per-sample arrays of one trajectory."""
+    """Column names and a 2-D table (N, columns) of the per-sample arrays of one trajectory.
+
+    (3,)-valued fields become three columns (`theta1..3`, `x, y, phi`, ...).
+    """
     names, columns = [], []
     for name, value in arrays.items():
         value = np.asarray(value, dtype=float)
@@ -107,7 +125,7 @@ def csv_table(arrays: dict[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
 
 
 def save_csv(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
-    """Writes the per-sample arrays of one trajectory as CSV atomically."""
+    """Writes the per-sample arrays of one trajectory as CSV atomically (see `csv_table`)."""
     names, table = csv_table(arrays)
 
     def write(tmp):

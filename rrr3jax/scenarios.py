@@ -1,5 +1,7 @@
-"""Scenarios: the batch of situations (references, robot parameters, initial states)
-a tuning loss is averaged over, every leaf with a leading axis B."""
+"""Scenarios: the batch of situations a tuning loss is averaged over.
+
+References, robot parameters and initial states, every leaf with a leading axis B.
+"""
 
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ class Scenarios(NamedTuple):
     Attributes:
       reference: the references (one pytree structure, leaves (B, ...)).
       params: `RobotParams` with leaves (B, ...).
-      initial_pose, initial_pose_rate: (B, 3).
+      initial_pose, initial_pose_rate: (B, 3) [m, m, rad] and [m/s, m/s, rad/s].
       weight: (B,) weights of the scenarios in the mean (`objective` divides by their sum).
     """
 
@@ -48,8 +50,9 @@ def make_scenarios(
     params: Sequence[RobotParams] | None = None,
     initial_states: Sequence[tuple[jax.Array, jax.Array]] | None = None,
 ) -> Scenarios:
-    """Every combination of references x robot parameters x initial `(pose, rate)`,
-    each list defaulting to the problem's own; equal weights.
+    """Every combination of references x robot parameters x initial states, equally weighted.
+
+    Each list defaults to the problem's own; an initial state is `(pose (3,), twist (3,))`.
 
     The references' joint angles are not recomputed for other parameters: vary
     inertias, masses and gravity, or give one reference per geometry.

@@ -49,7 +49,7 @@ class Actuation(NamedTuple):
 
 
 def ideal_actuation(dtype=None) -> Actuation:
-    """No saturation and no noise."""
+    """An `Actuation` with no saturation (infinite limits) and no noise, leaves in `dtype`."""
     dtype = dtype or jnp.result_type(float)
     return Actuation(
         jnp.full(3, jnp.inf, dtype), jnp.zeros(3, dtype), jax.random.key_data(jax.random.key(0))
@@ -61,13 +61,17 @@ class Trajectory(NamedTuple):
 
     Attributes:
       t: (N,) time [s].
-      theta, theta_rate: (N, 3) actuated angles [rad] and rates.
-      pose, pose_rate: (N, 3) `(x, y, phi)` and its rates.
+      theta, theta_rate: (N, 3) actuated angles [rad] and rates [rad/s].
+      pose, pose_rate: (N, 3) `(x, y, phi)` [m, m, rad] and its rates [m/s, m/s, rad/s]
+        (deviations from the linearization configuration for the paper model, as are
+        `theta` and `theta_rate`).
       tau: (N, 3) actuator torques commanded at the sample [N m].
-      platform_wrench: (N, 3) the paper's `tau_x`.
-      energy: (N,) `T + V` [J]. work: (N,) actuator work since t = 0 [J].
-      type_i_margin, type_ii_margin: (N,) singularity margins.
-      working_modes: (N, 3) elbow signs. assembly_sign: (N,) `sign(det Jx)`.
+      platform_wrench: (N, 3) the paper's `tau_x` `(fx, fy, mz)` [N, N, N m].
+      energy: (N,) `T + V` [J].
+      work: (N,) actuator work since t = 0 [J].
+      type_i_margin, type_ii_margin: (N,) singularity margins in [0, 1].
+      working_modes: (N, 3) elbow signs.
+      assembly_sign: (N,) `sign(det Jx)`.
       closure: (N,) loop-closure error [m].
       status: (N,) int32 model status at the sample (see `rrr3jax.dynamics.base`).
       final_state: the model state after the last step (a `Phase`).
@@ -98,28 +102,25 @@ def _noisy(observation: Observation, actuation: Actuation, step: Array) -> Obser
 
 
 STEPS_PER_LOOP = 4
-"""Most steps of a block that one innermost loop runs. XLA's CPU runtime runs the kernels of
-a loop body one after another only if none of them touches a buffer over 512 bytes;
-otherwise it dispatches them to its thread pool, and for one robot that costs more than
-the kernels. What a reverse-mode gradient stores per step are such buffers once stacked
-over the steps: with a model's `stage_loop`, RK4's 4 stage inputs, 4 x 3 floats a leaf
-for the task model. So a block scans groups of up to 4 steps (a divisor of `save_every`),
-whose stacks of 4 x 4 x 3 floats (384 bytes) keep the inner loops sequential, as do those
-of a checkpointed step's state (4 x 9 floats for the constrained model). Against groups
-of 8 (768 and 576 bytes) the 13-leaf gradient at batch 1 ran in 0.77x the wall time and
-0.46x the CPU time (task model) and 0.79x and 0.59x (constrained, `checkpoint=True`),
-the forward passes as fast (`benchmarks/loop_groups.py`)."""
+"""Most steps of a block that one innermost loop runs (a divisor of `save_every`).
+
+XLA's CPU runtime runs a loop body's kernels one after another only where none touches a
+buffer over 512 bytes, and otherwise dispatches them to its thread pool, which for one
+robot costs more than the kernels: groups of 4 steps keep what a reverse-mode gradient
+stacks per group (RK4's 4 stage inputs, 4 x 4 x 3 floats a leaf for the task model; a
+checkpointed step's state, 4 x 9 floats for the constrained model) under that size
+(`python benchmarks/studies/loop_groups.py`)."""
 
 
 INLINED_STEPS_PER_LOOP = 8
-"""`STEPS_PER_LOOP` for a model without `stage_loop` (the paper model): its gradient stores
-3 floats a leaf per step, so groups of 8 (192 bytes). Its steps are so cheap that groups of
-4 ran its forward rollout at B = 1024 in 1.3x the time (the task model's in 0.93x)."""
+"""`STEPS_PER_LOOP` for a model without `stage_loop` (the paper model).
+
+Its gradient stores 3 floats a leaf per step, so groups of 8 stay under 512 bytes, and
+its steps are so cheap that groups of 4 slow its batched forward rollout."""
 
 
 def _steps_per_loop(save_every: int, stage_loop: bool) -> int:
-    """The largest divisor of `save_every` not over `STEPS_PER_LOOP` (`INLINED_STEPS_PER_LOOP`
-    for a model without `stage_loop`)."""
+    """The largest divisor of `save_every` not over `STEPS_PER_LOOP` (or the inlined limit)."""
     limit = STEPS_PER_LOOP if stage_loop else INLINED_STEPS_PER_LOOP
     return max(d for d in range(1, limit + 1) if save_every % d == 0)
 
@@ -141,19 +142,42 @@ def rollout(
     control: str = "continuous",
     checkpoint: bool = False,
 ) -> Trajectory:
-    """Simulates one robot for `num_steps` steps of `dt` [s] from a pose (3,) and twist (3,).
+    """Simulates one robot for `num_steps` steps of `dt` from a pose and a twist.
 
     `num_steps`, `save_every`, `integrator`, `control` and `checkpoint` are static;
-    every other argument is a pytree of array leaves. `checkpoint=True` makes
-    reverse-mode differentiation store a step's state, not its intermediates, and
-    recompute the step from it (`jax.checkpoint` on each step). Without it, a model with
-    `stage_loop` still stores only each integrator stage's input (see
-    `integrators.chained_stages`; the constrained model's `settle` stores its settled
-    state, see `ConstrainedModel.settle`). With several saved
-    samples it also keeps only one state per saved sample and recomputes the
-    `save_every` steps between them (`jax.checkpoint` on each block): memory then
-    grows with the saved samples plus `save_every`, not the steps, for one more
-    forward pass. Raises `ValueError` for bad structure.
+    every other argument is a pytree of array leaves (vmap over any of them).
+
+    Args:
+      model: the dynamics (`TaskModel`, `ConstrainedModel`, `PaperModel`).
+      controller: a `Controller`.
+      params: the robot.
+      gains: the controller's `Gains`.
+      reference: what the controller tracks.
+      initial_pose: (3,) platform pose (x [m], y [m], phi [rad]) at t = 0.
+      initial_pose_rate: (3,) platform twist `(xdot [m/s], ydot [m/s], phidot [rad/s])`.
+      actuation: torque saturation and sensor noise (`ideal_actuation()` for none).
+      dt: () integrator step [s].
+      num_steps: steps to take, a positive multiple of `save_every`.
+      save_every: steps per saved sample.
+      integrator: a name of `rrr3jax.integrators.NAMES`.
+      control: "continuous" (the controller inside every integrator stage) or
+        "sampled" (once per step and held, with the sensor noise of `actuation`).
+      checkpoint: make reverse-mode differentiation store a step's state, not its
+        intermediates, and recompute the step from it (`jax.checkpoint` on each
+        step). Without it, a model with `stage_loop` still stores only each
+        integrator stage's input (see `integrators.chained_stages`; the constrained
+        model's `settle` stores its settled state). With several saved samples it
+        also keeps only one state per saved sample and recomputes the `save_every`
+        steps between them: memory then grows with the saved samples plus
+        `save_every`, not the steps, for one more forward pass.
+
+    Returns:
+      The `Trajectory` of `num_steps // save_every + 1` samples, the initial state
+      first; from the first step whose status is not OK the state stays frozen.
+
+    Raises:
+      ValueError: for an unknown `control` or a `num_steps` that is not a positive
+        multiple of `save_every`.
     """
     if control not in CONTROL_MODES:
         raise ValueError(f"unknown control mode {control!r}: choose one of {CONTROL_MODES}")
@@ -262,14 +286,13 @@ def rollout(
 
 
 COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
-"""XLA options of the rollout programs (`simulate`, `simulate_batch`, `sweep`'s): on the CPU,
-XLA's older loop emitters, not its MLIR fusion emitters (an `xla_cpu_` option, which XLA's
-GPU compiler does not read; not run on a GPU here).
-With them the B = 1024 rollout of this project's 2-core CPU (3 alternated pairs of
-processes, jax 0.10.2) compiled in 2.9 s against 4.1 s and ran 1.02e6 robot-steps in 5.0 s
-against 5.9 s (constrained model), 2.4 s against 3.0 s and 2.0 s against 2.3 s (task
-model); the paper model's compile and run did not move beyond the noise. A function that
-calls `rollout` inside its own `jax.jit` can pass `compiler_options=COMPILER_OPTIONS`."""
+"""XLA options of the rollout programs (`simulate`, `simulate_batch`, `sweep`'s).
+
+On the CPU, XLA's older loop emitters instead of its MLIR fusion emitters: they compile
+the batched task and constrained rollouts in less time and run them faster
+(`docs/ARCHITECTURE.md`, Speed). An `xla_cpu_` option, which XLA's GPU compiler does not
+read. A function that calls `rollout` inside its own `jax.jit` can pass
+`compiler_options=COMPILER_OPTIONS`."""
 
 
 simulate = jax.jit(
@@ -281,17 +304,15 @@ simulate.__doc__ = "Jitted `rollout`: " + (rollout.__doc__ or "")
 
 
 DEFAULT_CHUNK = 128
-"""Robots per vmapped chunk of `simulate_batch`. A chunk's working set must stay in
-cache: on this project's 2-core CPU the task model ran 6.8e5 robot-steps/s per
-core in chunks of 256 and 3.5e5 as one batch of 1024 (`benchmarks/throughput.py`).
-Since `Model.controlled_rates` it keeps more (B, 3) values live, and at B = 4096 ran
-5.9e5 robot-steps/s in chunks of 128, 5.2e5 in chunks of 256 and 5.7e5 in chunks of 64
-(the code before it: 5.9e5, 5.6e5, 5.5e5); the constrained model 2.22e5 and 2.26e5 at
-B = 1024 in chunks of 128 and 256 (session 8, scratch runs of `ours.compile_rollout`)."""
+"""Robots per vmapped chunk of `simulate_batch`.
+
+A chunk's working set must stay in cache: in chunks of about 128 the batched task model
+ran up to twice as fast as in one vmap of 1024 robots
+(`python benchmarks/throughput.py --sections extras`)."""
 
 
 def batch_mesh(devices=None) -> Mesh:
-    """A 1-D mesh (axis `"batch"`) over `devices` (default: all of `jax.devices()`)."""
+    """A 1-D mesh (axis `"batch"`) for `simulate_batch` over `devices` (default: all)."""
     return Mesh(np.asarray(jax.devices() if devices is None else devices), ("batch",))
 
 
@@ -312,10 +333,17 @@ def rollout_batch(
     control="continuous",
     chunk_size=DEFAULT_CHUNK,
 ) -> Trajectory:
-    """`rollout` over a leading batch axis of `params`, `gains`, `reference`, the initial
-    state and `actuation` (all batched; broadcast them first): `vmap` over chunks of
-    `chunk_size` robots run one after another (`lax.map`), or one `vmap` where
-    `chunk_size` is None or the batch is no larger."""
+    """`rollout` over a leading batch axis B, in chunks of `chunk_size` robots.
+
+    `params`, `gains`, `reference`, `initial_pose` (B, 3), `initial_pose_rate` (B, 3)
+    and `actuation` all carry the batch axis (broadcast them first); `model`,
+    `controller` and `dt` are shared. The chunks, each one `vmap`, run one after
+    another (`lax.map`); one `vmap` where `chunk_size` is None or the batch is no
+    larger. The other arguments are those of `rollout`.
+
+    Returns:
+      The `Trajectory` of every robot, each leaf with a leading axis B.
+    """
     run = functools.partial(
         rollout,
         model,
@@ -355,10 +383,18 @@ def simulate_batch(
     chunk_size=DEFAULT_CHUNK,
     mesh=None,
 ) -> Trajectory:
-    """Jitted `rollout_batch`; with a 1-D `mesh` (see `batch_mesh`), the batch split over
-    its devices (padded to a multiple of their number by repeating the first robot),
-    each device running its share in chunks. Raises `ValueError` for a mesh of more
-    than one axis."""
+    """Jitted `rollout_batch`, the batch split over the devices of `mesh` where one is given.
+
+    With a 1-D `mesh` (see `batch_mesh`), the batch is padded to a multiple of its
+    device count by repeating the first robot, and each device runs its share in
+    chunks of `chunk_size`. The other arguments are those of `rollout_batch`.
+
+    Returns:
+      The `Trajectory` of every robot, each leaf with a leading axis B.
+
+    Raises:
+      ValueError: for a mesh of more than one axis.
+    """
     local = functools.partial(
         rollout_batch,
         num_steps=num_steps,

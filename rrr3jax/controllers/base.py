@@ -31,7 +31,7 @@ class Gains(NamedTuple):
 
 
 class Controller(Protocol):
-    """`torque(gains, params, observation, reference, t) -> tau (3,)`."""
+    """What every controller is: `torque(gains, params, observation, reference, t) -> tau (3,)`."""
 
     def torque(
         self,
@@ -41,4 +41,15 @@ class Controller(Protocol):
         reference: Reference,
         t: Array,
     ) -> Array:
-        """Actuator torques (3,) [N m] at time `t` [s]."""
+        """Actuator torques at time `t`.
+
+        Args:
+          gains: the feedback gains (leaves, so they can be tuned).
+          params: the robot the controller believes in.
+          observation: the measured state (deviations for the paper model).
+          reference: what to track.
+          t: () time [s].
+
+        Returns:
+          (3,) torques at the actuated joints [N m].
+        """

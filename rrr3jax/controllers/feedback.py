@@ -1,5 +1,11 @@
-"""Feedback controllers: the paper's PD (Fig. 3), PD with gravity compensation,
-and computed torque (inverse dynamics) in joint and task space."""
+"""Feedback controllers: the paper's PD, PD with gravity compensation, computed torque.
+
+The PD is the paper's (Fig. 3); computed torque (inverse dynamics) works in joint
+or task space.
+
+Each is a frozen dataclass registered as a pytree, with the `Controller`
+signature of `rrr3jax.controllers.base`.
+"""
 
 from __future__ import annotations
 
@@ -21,18 +27,34 @@ class NoTorque:
     """Zero torque: the robot moves under gravity alone."""
 
     def torque(self, gains, params, observation, reference, t) -> Array:
+        """Zeros (3,) [N m], whatever the arguments."""
         return jnp.zeros_like(observation.theta)
 
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class PD:
-    """The paper's PD on the actuated joints (Fig. 3):
-    `tau = Kp (theta_d - theta) + Kd (thetadot_d - thetadot)`."""
+    """The paper's PD on the actuated joints (Fig. 3).
+
+    `tau = Kp (theta_d - theta) + Kd (thetadot_d - thetadot)`, with `Kp` [N m / rad]
+    and `Kd` [N m s / rad] from `Gains`.
+    """
 
     def torque(
         self, gains: Gains, params: RobotParams, observation: Observation, reference: Reference, t
     ) -> Array:
+        """PD torques on the joint error to `reference.joints(params, t)`.
+
+        Args:
+          gains: (3,) `kp`, `kd` each.
+          params: the robot.
+          observation: the measured state.
+          reference: the target motion.
+          t: () time [s].
+
+        Returns:
+          (3,) torques [N m].
+        """
         desired = reference.joints(params, t)
         return gains.kp * (desired.value - observation.theta) + gains.kd * (
             desired.rate - observation.theta_rate
@@ -42,14 +64,31 @@ class PD:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class PDGravity:
-    """PD plus the model's static gravity torque at the current configuration:
-    `tau = PD + ID(theta, 0, 0)` (zero rates and accelerations)."""
+    """PD plus the model's static gravity torque at the current configuration.
+
+    `tau = PD + ID(theta, 0, 0)`: the inverse dynamics at zero rates and accelerations.
+
+    Attributes:
+      model: the dynamics whose `inverse_dynamics` gives the gravity torque.
+    """
 
     model: Model
 
     def torque(
         self, gains: Gains, params: RobotParams, observation: Observation, reference: Reference, t
     ) -> Array:
+        """PD torques plus the gravity torque of `model` at the observed configuration.
+
+        Args:
+          gains: (3,) `kp`, `kd` each.
+          params: the robot.
+          observation: the measured state.
+          reference: the target motion.
+          t: () time [s].
+
+        Returns:
+          (3,) torques [N m].
+        """
         still = observation._replace(
             theta_rate=jnp.zeros_like(observation.theta_rate),
             pose_rate=jnp.zeros_like(observation.pose_rate),
@@ -79,6 +118,18 @@ class ComputedTorque:
     def torque(
         self, gains: Gains, params: RobotParams, observation: Observation, reference: Reference, t
     ) -> Array:
+        """Inverse-dynamics torques for the commanded acceleration `a_d + Kd e' + Kp e`.
+
+        Args:
+          gains: (3,) `kp` [1/s^2], `kd` [1/s] each.
+          params: the robot the model is evaluated for.
+          observation: the measured state.
+          reference: the target motion: `joints` for space "joint", `pose` for "task".
+          t: () time [s].
+
+        Returns:
+          (3,) torques [N m].
+        """
         if self.space == "joint":
             desired = reference.joints(params, t)
             value, rate = observation.theta, observation.theta_rate

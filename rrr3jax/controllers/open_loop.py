@@ -26,6 +26,7 @@ class OpenLoop(NamedTuple):
     torques: Array
 
     def torque(self, gains, params, observation, reference, t) -> Array:
+        """Torques (3,) [N m] at time `t` () [s], interpolated linearly (other arguments unused)."""
         return jax.vmap(lambda column: jnp.interp(t, self.times, column), in_axes=1)(self.torques)
 
 

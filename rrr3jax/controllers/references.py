@@ -19,7 +19,13 @@ from rrr3jax.safe_math import unwrap_near
 
 
 class Motion(NamedTuple):
-    """Desired value, rate and acceleration, (3,) each."""
+    """Desired value, rate and acceleration, (3,) each.
+
+    Attributes:
+      value: (3,) joint angles [rad] or pose (x [m], y [m], phi [rad]).
+      rate: (3,) its time derivative [rad/s] or [m/s, m/s, rad/s].
+      acceleration: (3,) its second derivative [rad/s^2] or [m/s^2, m/s^2, rad/s^2].
+    """
 
     value: Array
     rate: Array
@@ -34,15 +40,21 @@ def _differentiate(path, t: Array) -> Motion:
 
 
 class JointSetpoint(NamedTuple):
-    """A constant joint-angle target (3,) [rad] (deviations for the paper model)."""
+    """A constant joint-angle target.
+
+    Attributes:
+      theta: (3,) target joint angles [rad] (deviations for the paper model).
+    """
 
     theta: Array
 
     def joints(self, params: RobotParams, t: Array) -> Motion:
+        """The target at rest: `Motion(theta, 0, 0)` (`params` and `t` unused)."""
         zero = jnp.zeros_like(self.theta)
         return Motion(self.theta, zero, zero)
 
     def pose(self, params: RobotParams, t: Array) -> Motion:
+        """Raises `ValueError`: a joint set point has no pose (task-space control needs one)."""
         raise ValueError(
             "a joint set point has no pose reference: give target_pose or a trajectory "
             "for task-space control"
@@ -50,16 +62,24 @@ class JointSetpoint(NamedTuple):
 
 
 class PoseSetpoint(NamedTuple):
-    """A constant pose target (3,) and the matching joint angles (3,) (for joint control)."""
+    """A constant pose target and the matching joint angles (for joint-space control).
+
+    Attributes:
+      pose_target: (3,) target pose (x [m], y [m], phi [rad]) (deviations from the
+        linearization pose for the paper model).
+      theta: (3,) the joint angles at that pose [rad] (see `rrr3jax.problem.build_reference`).
+    """
 
     pose_target: Array
     theta: Array
 
     def joints(self, params: RobotParams, t: Array) -> Motion:
+        """The joint angles at rest: `Motion(theta, 0, 0)` (`params` and `t` unused)."""
         zero = jnp.zeros_like(self.theta)
         return Motion(self.theta, zero, zero)
 
     def pose(self, params: RobotParams, t: Array) -> Motion:
+        """The pose at rest: `Motion(pose_target, 0, 0)` (`params` and `t` unused)."""
         zero = jnp.zeros_like(self.pose_target)
         return Motion(self.pose_target, zero, zero)
 
@@ -91,9 +111,16 @@ class CircleTrajectory(NamedTuple):
         )
 
     def pose(self, params: RobotParams, t: Array) -> Motion:
+        """Pose, twist and acceleration on the circle at time `t` () [s] (`params` unused)."""
         return _differentiate(self._pose_at, jnp.asarray(t, self.center.dtype))
 
     def joints(self, params: RobotParams, t: Array) -> Motion:
+        """Joint motion at time `t` () [s], by inverse kinematics of the circle for `params`.
+
+        The angles are unwrapped near `theta_start`; rates and accelerations are
+        their derivatives in t.
+        """
+
         def theta_at(s):
             theta = inverse_kinematics(params.geometry, self._pose_at(s)).theta
             return unwrap_near(theta, self.theta_start)

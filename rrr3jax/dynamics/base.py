@@ -37,9 +37,9 @@ class Observation(NamedTuple):
 
     Attributes:
       theta: (3,) actuated angles [rad] (absolute; deviations for the paper model).
-      theta_rate: (3,) [rad/s].
-      pose: (3,) `(x, y, phi)` [m, m, rad] (deviations for the paper model).
-      pose_rate: (3,) `(xdot, ydot, phidot)`.
+      theta_rate: (3,) actuated joint rates [rad/s].
+      pose: (3,) platform pose (x [m], y [m], phi [rad]) (deviations for the paper model).
+      pose_rate: (3,) platform twist `(xdot [m/s], ydot [m/s], phidot [rad/s])`.
     """
 
     theta: Array
@@ -52,9 +52,10 @@ class Diagnostics(NamedTuple):
     """Per-step health of a state.
 
     Attributes:
-      type_i_margin: () smallest per-chain type I margin (0 at a type I singularity).
-      type_ii_margin: () type II margin (0 at a type II singularity).
-      working_modes: (3,) elbow signs of the current configuration.
+      type_i_margin: () smallest per-chain type I margin in [0, 1] (0 at a type I
+        singularity; see `rrr3jax.kinematics.type_i_margins`).
+      type_ii_margin: () type II margin in [0, 1] (0 at a type II singularity).
+      working_modes: (3,) elbow signs (+1 or -1) of the current configuration.
       assembly_sign: () `sign(det Jx)`, which flips when the platform changes
         assembly mode through a type II singularity.
       closure: () largest loop-closure error [m].
@@ -70,7 +71,11 @@ class Diagnostics(NamedTuple):
 
 
 class Model(Protocol):
-    """A dynamics model of the 3RRR.
+    """A dynamics model of the 3RRR: what a rollout, a controller and an estimator call.
+
+    The state is a `Phase` in the model's own coordinates (the pose for
+    `TaskModel`, `(theta, psi, X)` for `ConstrainedModel`, joint deviations for
+    `PaperModel`); `observe` turns it into joint and platform coordinates.
 
     Attributes:
       stage_loop: whether a multi-stage integrator evaluates the rate in a loop over its
@@ -80,52 +85,114 @@ class Model(Protocol):
     stage_loop: bool
 
     def initial_state(self, params: RobotParams, pose: Array, pose_rate: Array) -> Phase:
-        """The model's state for a platform pose (3,) and twist (3,)."""
+        """The model's state at a platform pose moving at a twist.
+
+        Args:
+          params: the robot.
+          pose: (3,) platform pose (x [m], y [m], phi [rad]).
+          pose_rate: (3,) platform twist `(xdot [m/s], ydot [m/s], phidot [rad/s])`.
+
+        Returns:
+          A `Phase` in the model's coordinates.
+        """
 
     def vector_field(self, params: RobotParams, state: Phase, tau: Array) -> Phase:
-        """`(position rate, velocity rate)` under actuator torques `tau` (3,) [N m]."""
+        """Rates of the state under actuator torques.
+
+        Args:
+          params: the robot.
+          state: a `Phase` in the model's coordinates.
+          tau: (3,) actuator torques [N m].
+
+        Returns:
+          `Phase(position rate, velocity rate)`, with the structure of `state`.
+        """
 
     def observe(self, params: RobotParams, state: Phase) -> Observation:
-        """Joint and platform coordinates of a state."""
+        """The `Observation` (joint and platform coordinates) of a state."""
 
     def controlled_rates(
         self, params: RobotParams, state: Phase, torque: Callable[[Observation], Array]
     ) -> tuple[Phase, Observation, Array]:
-        """`(vector_field(tau), observation, tau)` with `tau = torque(observe(state))`, the
-        observation and the rates from one evaluation of what they share (XLA does not
-        merge two once its loop passes have run)."""
+        """Rates, observation and torques of a state under a controller, in one evaluation.
+
+        `(vector_field(tau), observe(state), tau)` with `tau = torque(observe(state))`,
+        computing once what the observation and the rates share: XLA does not merge
+        two evaluations once its loop passes have run.
+
+        Args:
+          params: the robot.
+          state: a `Phase` in the model's coordinates.
+          torque: `torque(observation) -> (3,)` actuator torques [N m].
+        """
 
     def energy(self, params: RobotParams, state: Phase) -> Array:
-        """Kinetic plus potential energy () [J] (zero potential at y = 0)."""
+        """Kinetic plus potential energy () [J] of a state (zero potential at y = 0)."""
 
     def project(self, params: RobotParams, state: Phase) -> Phase:
-        """Drift control after a step (identity where the coordinates are minimal)."""
+        """The state with its constraint drift removed (identity where coordinates are minimal)."""
 
     def status(self, params: RobotParams, state: Phase) -> Array:
         """() int32 status code of a state (`OK`, `TYPE_I_SINGULAR`, ...)."""
 
     def settle(self, params: RobotParams, state: Phase) -> tuple[Phase, Array]:
-        """`(project(state), status of it)` after a step, computed together where they
-        share work (XLA does not merge them once its loop passes have run)."""
+        """`(project(state), status of it)` after a step, in one evaluation.
+
+        Computed together where they share work: XLA does not merge them once its
+        loop passes have run.
+        """
 
     def diagnostics(
         self, params: RobotParams, state: Phase, status: Array | None = None
     ) -> Diagnostics:
-        """Singularity margins, modes, closure and status of a state; `status` () int32 is
-        the state's `status` where the caller has it (a rollout carries it), else computed."""
+        """Singularity margins, modes, closure and status of a state, as `Diagnostics`.
+
+        Args:
+          params: the robot.
+          state: a `Phase` in the model's coordinates.
+          status: () int32, the state's `status` where the caller has it (a rollout
+            carries it); None computes it.
+        """
 
     def platform_wrench(self, params: RobotParams, observation: Observation, tau: Array) -> Array:
-        """The paper's `tau_x` (3,): the platform wrench `(fx, fy, mz)` of torques `tau`."""
+        """The paper's `tau_x`: the platform wrench of joint torques.
+
+        Args:
+          params: the robot.
+          observation: the state, as `observe` gives it.
+          tau: (3,) actuator torques [N m].
+
+        Returns:
+          (3,) `(fx [N], fy [N], mz [N m])`.
+        """
 
     def inverse_dynamics(
         self, params: RobotParams, observation: Observation, joint_acceleration: Array
     ) -> Array:
-        """Torques (3,) producing `thetaddot` (3,) from an observed state."""
+        """Joint-space inverse dynamics: the torques that produce a joint acceleration.
+
+        Args:
+          params: the robot.
+          observation: the state, as `observe` gives it.
+          joint_acceleration: (3,) `thetaddot` [rad/s^2].
+
+        Returns:
+          (3,) actuator torques [N m].
+        """
 
     def inverse_dynamics_task(
         self, params: RobotParams, observation: Observation, pose_acceleration: Array
     ) -> Array:
-        """Torques (3,) producing `Xddot` (3,) from an observed state."""
+        """Task-space inverse dynamics: the torques that produce a platform acceleration.
+
+        Args:
+          params: the robot.
+          observation: the state, as `observe` gives it.
+          pose_acceleration: (3,) `Xddot` `(xddot [m/s^2], yddot [m/s^2], phiddot [rad/s^2])`.
+
+        Returns:
+          (3,) actuator torques [N m].
+        """
 
 
 def controlled_rates_apart(

@@ -29,7 +29,8 @@ def perp(v: Array) -> Array:
 
 
 class ChainInertia(NamedTuple):
-    """Per-chain coefficients of the kinetic energy
+    """Per-chain coefficients of the kinetic and the potential energy.
+
     `T_i = a/2 thetadot^2 + b/2 psidot^2 + c cos(theta - psi) thetadot psidot`.
 
     Attributes:
@@ -49,7 +50,7 @@ class ChainInertia(NamedTuple):
 
 
 def chain_inertia(params: RobotParams) -> ChainInertia:
-    """Kinetic and gravitational coefficients of the three chains."""
+    """Kinetic and gravitational coefficients of the three chains, (3,) each (`ChainInertia`)."""
     g, i = params.geometry, params.inertia
     l1, l2 = g.proximal_length, g.distal_length
     r1, r2 = i.proximal_com * l1, i.distal_com * l2
@@ -79,7 +80,7 @@ def mass_blocks(params: RobotParams, q: Array) -> tuple[Array, Array]:
 
 
 def mass_matrix(params: RobotParams, q: Array) -> Array:
-    """The full (9, 9) mass matrix in `(theta, psi, X)` ordering [SI]."""
+    """The full (9, 9) mass matrix in `(theta, psi, X)` ordering [kg m^2; kg for x and y]."""
     chains, platform = mass_blocks(params, q)
     m = jnp.zeros((9, 9), chains.dtype)
     idx = jnp.arange(3)
@@ -89,7 +90,7 @@ def mass_matrix(params: RobotParams, q: Array) -> Array:
 
 
 def velocity_forces(params: RobotParams, q: Array, qdot: Array) -> Array:
-    """Coriolis and centrifugal terms `h(q, qdot)` (9,), on the left-hand side."""
+    """Coriolis and centrifugal terms `h(q, qdot)` (9,) [N m, N], on the left-hand side."""
     ci = chain_inertia(params)
     theta, psi, _ = split(q)
     theta_rate, psi_rate, _ = split(qdot)
@@ -99,7 +100,7 @@ def velocity_forces(params: RobotParams, q: Array, qdot: Array) -> Array:
 
 
 def applied_forces(params: RobotParams, q: Array, qdot: Array, tau: Array) -> Array:
-    """Generalized forces `Q` (9,): gravity, joint friction and actuator torques `tau` (3,)."""
+    """Generalized forces `Q` (9,) [N m, N]: gravity, joint friction and torques `tau` (3,)."""
     ci = chain_inertia(params)
     theta, psi, _ = split(q)
     gravity = params.gravity

@@ -341,32 +341,51 @@ class ConstrainedModel:
             )
 
     def initial_state(self, params: RobotParams, pose: Array, pose_rate: Array) -> Phase:
+        """`Phase(q (9,), qdot (9,))` assembled at the pose by inverse kinematics.
+
+        The chains take the configured working modes; `q = (theta, psi, X)` [rad, rad,
+        (m, m, rad)] and `qdot` the rates that keep them closed.
+        """
         a = reduced.assemble(params, jnp.asarray(pose), jnp.asarray(pose_rate))
         return Phase(a.q, a.qdot)
 
     def vector_field(self, params: RobotParams, state: Phase, tau: Array) -> Phase:
+        """`Phase(qdot, qddot)` (9,) each, `qddot` from the constrained equations of motion.
+
+        `tau` (3,) [N m] acts on `theta`; the loop-closure forces follow from the
+        multipliers of the module docstring's system.
+        """
         return Phase(
             state.velocity,
             _accelerations(self.baumgarte, params, state.position, state.velocity, tau),
         )
 
     def observe(self, params: RobotParams, state: Phase) -> Observation:
+        """The `theta` and `X` parts of `q` and `qdot` (no computation)."""
         q, qdot = state
         return Observation(q[:3], qdot[:3], q[6:], qdot[6:])
 
     def controlled_rates(
         self, params: RobotParams, state: Phase, torque: Callable[[Observation], Array]
     ) -> tuple[Phase, Observation, Array]:
+        """`(vector_field(tau), observe(state), tau)`: the observation is a slice of the state."""
         return controlled_rates_apart(self, params, state, torque)
 
     def energy(self, params: RobotParams, state: Phase) -> Array:
+        """`qdot^T M qdot / 2 + V(q)` () [J]."""
         q, qdot = state
         return bodies.kinetic_energy(params, q, qdot) + bodies.potential_energy(params, q)
 
     def project(self, params: RobotParams, state: Phase) -> Phase:
+        """The state moved onto `Phi = 0` and its rates onto `Phi_q qdot = 0` (see `settle`)."""
         return self.settle(params, state)[0]
 
     def settle(self, params: RobotParams, state: Phase) -> tuple[Phase, Array]:
+        """`(project(state), status)` from one loop of Gauss-Newton steps.
+
+        `projection_iterations` steps in the metric of `M`; the status is read from
+        the smallest Cholesky pivot of the last factor.
+        """
         # reverse mode stores the settled state and recomputes from it what the tangent
         # needs, not the Gauss-Newton iterations (faster than storing it all)
         settle = jax.checkpoint(
@@ -377,6 +396,11 @@ class ConstrainedModel:
         return settled, self._status_of(pivot)
 
     def status(self, params: RobotParams, state: Phase) -> Array:
+        """() int32 status: `CONSTRAINT_SINGULAR` or `OK`.
+
+        `CONSTRAINT_SINGULAR` where the smallest Cholesky pivot of `Phi_q M^-1 Phi_q^T`
+        is not above `pivot_threshold`.
+        """
         return self._status_of(_min_pivot(_schur(_blocks(params, state.position))))
 
     def _status_of(self, pivot: Array) -> Array:
@@ -385,15 +409,22 @@ class ConstrainedModel:
     def diagnostics(
         self, params: RobotParams, state: Phase, status: Array | None = None
     ) -> Diagnostics:
+        """`Diagnostics` of the configuration `q` (see `Model.diagnostics`)."""
         status = self.status(params, state) if status is None else status
         return configuration_diagnostics(params, state.position, status)
 
     def platform_wrench(self, params: RobotParams, observation: Observation, tau: Array) -> Array:
+        """`tau_x = Jx^T Jq^-1 tau` (3,) at the observed configuration."""
         return platform_wrench(params.geometry, observation.pose, observation.theta, tau)
 
     def inverse_dynamics(
         self, params: RobotParams, observation: Observation, joint_acceleration: Array
     ) -> Array:
+        """`tau = M_theta thetaddot + b_theta` (3,) [N m] at the observed configuration.
+
+        From the task-space terms of `rrr3jax.dynamics.reduced`, the distal angles
+        recomputed from the observed pose and joint angles.
+        """
         return reduced.torque_for_joint_acceleration(
             self._terms(params, observation), joint_acceleration
         )
@@ -401,6 +432,7 @@ class ConstrainedModel:
     def inverse_dynamics_task(
         self, params: RobotParams, observation: Observation, pose_acceleration: Array
     ) -> Array:
+        """`tau = J^-T (M_X Xddot + b_X)` (3,) [N m] at the observed configuration."""
         return reduced.torque_for_pose_acceleration(
             self._terms(params, observation), pose_acceleration
         )

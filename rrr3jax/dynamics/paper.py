@@ -57,7 +57,8 @@ class PaperModel:
       reading: `"eq31"` or `"eq32_34"` (static), see the module docstring.
       stage_loop: whether a multi-stage integrator loops over one compiled copy of the
         rate (static; see `rrr3jax.integrators.chained_stages`). False: the rate is a
-        few 3x3 products, which take less time than the loop's iterations.
+        few 3x3 products, which take less time than the loop's iterations
+        (`python benchmarks/studies/stage_loop.py`).
     """
 
     linearization_pose: Array
@@ -71,7 +72,12 @@ class PaperModel:
             )
 
     def linearization(self, params: RobotParams) -> tuple[Array, Array, Array]:
-        """`(theta0 (3,), X0 (3,), J (3, 3))` with `J = Jx^-1 Jq` at the linearization pose."""
+        """The linearization configuration and its constant Jacobian (eqs. 19-21).
+
+        Returns:
+          `(theta0, X0, J)`: joint angles (3,) [rad] by inverse kinematics at the
+          linearization pose `X0` (3,), and `J = Jx^-1 Jq` (3, 3) there.
+        """
         geometry = params.geometry
         pose = self.linearization_pose
         theta = inverse_kinematics(geometry, pose).theta
@@ -91,6 +97,11 @@ class PaperModel:
         return Phase(solve3(jac, pose - pose0), solve3(jac, pose_rate))
 
     def vector_field(self, params: RobotParams, state: Phase, tau: Array) -> Phase:
+        """`Phase(qdot, qddot)` under torques `tau` (3,) [N m], in the chosen reading.
+
+        "eq31": `qddot = D_q^-1 (tau + J^T [m_p gravity, 0])` (eq. 31); "eq32_34":
+        `qddot = J^-1 D^-1 (J D_q^-1 tau + [m_p gravity, 0])` (eqs. 32, 34).
+        """
         _, _, jac = self.linearization(params)
         rotor = params.inertia.rotor
         gravity = self._gravity_wrench(params)
@@ -102,6 +113,7 @@ class PaperModel:
         return Phase(state.velocity, accel)
 
     def observe(self, params: RobotParams, state: Phase) -> Observation:
+        """Deviations `(q, qdot, J q, J qdot)` from the linearization configuration (eqs. 19-20)."""
         _, _, jac = self.linearization(params)
         q, qdot = state
         return Observation(q, qdot, jac @ q, jac @ qdot)
@@ -109,6 +121,7 @@ class PaperModel:
     def controlled_rates(
         self, params: RobotParams, state: Phase, torque: Callable[[Observation], Array]
     ) -> tuple[Phase, Observation, Array]:
+        """`(vector_field(tau), observe(state), tau)`: the two share nothing worth merging."""
         return controlled_rates_apart(self, params, state, torque)
 
     def energy(self, params: RobotParams, state: Phase) -> Array:
@@ -124,19 +137,24 @@ class PaperModel:
         return energy if self.reading == "eq31" else jnp.full_like(energy, jnp.nan)
 
     def project(self, params: RobotParams, state: Phase) -> Phase:
+        """`state` unchanged: the deviations `q` are minimal coordinates."""
         return state
 
     def settle(self, params: RobotParams, state: Phase) -> tuple[Phase, Array]:
+        """`(state, OK)`: nothing to project, and the linear model never fails."""
         return state, self.status(params, state)
 
     def status(self, params: RobotParams, state: Phase) -> Array:
+        """`OK` () int32 always: the linear model has no singularity of its own."""
         return jnp.asarray(OK, jnp.int32)
 
     def diagnostics(
         self, params: RobotParams, state: Phase, status: Array | None = None
     ) -> Diagnostics:
-        """Margins at the configuration the linear model implies, `(theta0 + q, X0 + J q)`;
-        `closure` is how far that configuration is from closing the real chains."""
+        """`Diagnostics` at the configuration the linear model implies, `(theta0 + q, X0 + J q)`.
+
+        Its `closure` is how far that configuration is from closing the real chains [m].
+        """
         theta0, pose0, jac = self.linearization(params)
         theta, pose = theta0 + state.position, pose0 + jac @ state.position
         geometry = params.geometry
@@ -150,7 +168,10 @@ class PaperModel:
         )
 
     def platform_wrench(self, params: RobotParams, observation: Observation, tau: Array) -> Array:
-        """`tau_x`: `J^-T tau` (equal power) for eq31; eq. (34) as printed for eq32_34."""
+        """The paper's `tau_x` (3,) of torques `tau` (3,) [N m].
+
+        `J^-T tau` (equal power) for eq31; eq. (34) as printed for eq32_34.
+        """
         _, _, jac = self.linearization(params)
         if self.reading == "eq31":
             return solve3(jac.T, tau)
@@ -159,6 +180,11 @@ class PaperModel:
     def inverse_dynamics(
         self, params: RobotParams, observation: Observation, joint_acceleration: Array
     ) -> Array:
+        """Torques (3,) [N m] for a joint acceleration `qddot` (3,) [rad/s^2], in the reading.
+
+        The model is linear and its Jacobians constant, so only the acceleration matters,
+        not the observed state.
+        """
         _, _, jac = self.linearization(params)
         rotor = params.inertia.rotor
         gravity = self._gravity_wrench(params)
@@ -170,5 +196,6 @@ class PaperModel:
     def inverse_dynamics_task(
         self, params: RobotParams, observation: Observation, pose_acceleration: Array
     ) -> Array:
+        """Torques (3,) [N m] for a pose acceleration `Xddot = J qddot` (3,) [m/s^2, rad/s^2]."""
         _, _, jac = self.linearization(params)
         return self.inverse_dynamics(params, observation, solve3(jac, pose_acceleration))

@@ -79,7 +79,16 @@ def frames_at_angles(geometry: Geometry, theta: Array, psi: Array, pose: Array) 
 
 
 def task_terms_at(params: RobotParams, frames: ChainFrames, pose_rate: Array) -> TaskTerms:
-    """Task-space terms at an assembled configuration's `frames` with twist `Xdot` (3,)."""
+    """Task-space terms at an assembled configuration's `frames` with a platform twist.
+
+    Args:
+      params: the robot.
+      frames: the `ChainFrames` of the configuration.
+      pose_rate: (3,) platform twist `Xdot` `(xdot [m/s], ydot [m/s], phidot [rad/s])`.
+
+    Returns:
+      The `TaskTerms`.
+    """
     g, i = params.geometry, params.inertia
     l1, l2 = g.proximal_length, g.distal_length
     (ox, oy), (ct, st), (ux, uy) = frames
@@ -137,12 +146,20 @@ def task_terms_at(params: RobotParams, frames: ChainFrames, pose_rate: Array) ->
 def task_terms(
     params: RobotParams, theta: Array, psi: Array, pose: Array, pose_rate: Array
 ) -> TaskTerms:
-    """Task-space terms at an assembled configuration `(theta, psi, X)` with twist `Xdot`."""
+    """Task-space terms at an assembled configuration `(theta, psi, X)` with twist `Xdot`.
+
+    Args:
+      params: the robot.
+      theta: (3,) actuated joint angles [rad].
+      psi: (3,) absolute distal link angles [rad].
+      pose: (3,) platform pose (x [m], y [m], phi [rad]).
+      pose_rate: (3,) platform twist `(xdot [m/s], ydot [m/s], phidot [rad/s])`.
+    """
     return task_terms_at(params, frames_at_angles(params.geometry, theta, psi, pose), pose_rate)
 
 
 def pose_acceleration(terms: TaskTerms, tau: Array) -> Array:
-    """`Xddot = M_X^-1 (J^T tau - b_X)` (3,)."""
+    """`Xddot = M_X^-1 (J^T tau - b_X)` (3,) [m/s^2, m/s^2, rad/s^2] for `tau` (3,) [N m]."""
     return solve3(terms.mass, terms.jacobian.T @ tau - terms.bias)
 
 
@@ -187,9 +204,12 @@ class ChainPose(NamedTuple):
 
 @jax.jit  # traced once for the several calls of a rollout (rate, status, diagnostics)
 def chain_pose(geometry: Geometry, pose: Array) -> ChainPose:
-    """The chains at a pose (3,) in `geometry.working_modes`, from the triangle
-    `A_i B_i C_i`: `e(theta_i) = R(m_i gamma_i) (C_i - A_i) / |C_i - A_i|`,
-    `e(psi_i) = (C_i - B_i) / l2_i`."""
+    """The chains at a pose (3,) in `geometry.working_modes`, from the triangles `A_i B_i C_i`.
+
+    `e(theta_i) = R(m_i gamma_i) (C_i - A_i) / |C_i - A_i|` and
+    `e(psi_i) = (C_i - B_i) / l2_i`, with `m_i` the working mode and `gamma_i` the
+    elbow angle at `A_i`.
+    """
     ox, oy = offset_components(geometry, pose[2])
     dx = pose[0] + ox - geometry.base[:, 0]
     dy = pose[1] + oy - geometry.base[:, 1]
@@ -217,9 +237,10 @@ def _branch_shift(geometry: Geometry, heading: Array) -> Array:
 
 
 def chain_angles(geometry: Geometry, chains: ChainPose) -> tuple[Array, Array]:
-    """`(theta (3,), psi (3,))` [rad] of `chains`, with each chain's angles shifted by the
-    multiple of `2 pi` that puts its heading `A_i -> C_i` within `pi` of the heading
-    `A_i -> ` base centroid.
+    """`(theta (3,), psi (3,))` [rad] of `chains`, on a branch continuous in ordinary motion.
+
+    Each chain's angles are shifted by the multiple of `2 pi` that puts its heading
+    `A_i -> C_i` within `pi` of the heading `A_i ->` base centroid.
 
     Headings measured in `(-pi, pi]` jump by `2 pi` where a platform joint crosses the
     ray pointing along `-x` from its base joint, inside the workspace for some chains
@@ -240,10 +261,11 @@ def chain_angles(geometry: Geometry, chains: ChainPose) -> tuple[Array, Array]:
 
 @jax.custom_jvp
 def _angle_of(angle: Array, cos: Array, sin: Array) -> Array:
-    """`angle`, differentiated through its unit direction `(cos, sin)` as
-    `cos dsin - sin dcos`: without the divisions of the two `atan2` it is made of (the
-    13-leaf gradient of a 1 s rollout took 0.95x the time: session 8, scratch runs in 4
-    alternated pairs of processes, not kept as a script)."""
+    """`angle`, differentiated through its unit direction `(cos, sin)` as `cos dsin - sin dcos`.
+
+    The derivative of the two `atan2` the angle is made of would divide; this one
+    does not.
+    """
     return angle
 
 
@@ -278,8 +300,11 @@ class Assembled(NamedTuple):
 
 @jax.jit  # traced once for the several calls of a rollout (observation, energy, diagnostics)
 def assemble(params: RobotParams, pose: Array, pose_rate: Array) -> Assembled:
-    """Joint angles and rates of every link for a pose (3,) and twist (3,), in the
-    working modes of `params.geometry` (angles on the branch of `chain_angles`)."""
+    """Angles and rates of every link for a pose (3,) and twist (3,), by inverse kinematics.
+
+    In the working modes of `params.geometry`, the angles on the branch of
+    `chain_angles`.
+    """
     chains = chain_pose(params.geometry, pose)
     theta, psi = chain_angles(params.geometry, chains)
     terms = task_terms_at(params, chains.frames, pose_rate)

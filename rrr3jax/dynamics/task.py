@@ -41,25 +41,30 @@ class TaskModel:
         or folded); use `ConstrainedModel` to go closer or through.
       stage_loop: whether a multi-stage integrator loops over one compiled copy of the
         rate (static; see `rrr3jax.integrators.chained_stages`). The rate is large, so
-        True: compile time falls, the forward pass runs as fast.
+        True: compile time falls, the forward pass runs as fast
+        (`python benchmarks/studies/stage_loop.py`).
     """
 
     type_i_threshold: float = dataclasses.field(default=0.1, metadata=dict(static=True))
     stage_loop: bool = dataclasses.field(default=True, metadata=dict(static=True))
 
     def initial_state(self, params: RobotParams, pose: Array, pose_rate: Array) -> Phase:
+        """`Phase(pose (3,), twist (3,))` as given: the pose is the coordinate."""
         return Phase(jnp.asarray(pose), jnp.asarray(pose_rate))
 
     def vector_field(self, params: RobotParams, state: Phase, tau: Array) -> Phase:
+        """`Phase(Xdot, Xddot)` with `Xddot = M_X^-1 (J^T tau - b_X)`, `tau` (3,) [N m]."""
         return self.controlled_rates(params, state, lambda _: tau)[0]
 
     def observe(self, params: RobotParams, state: Phase) -> Observation:
+        """Joint angles and rates by inverse kinematics in the configured working modes."""
         a = reduced.assemble(params, state.position, state.velocity)
         return Observation(a.q[:3], a.qdot[:3], state.position, state.velocity)
 
     def controlled_rates(
         self, params: RobotParams, state: Phase, torque: Callable[[Observation], Array]
     ) -> tuple[Phase, Observation, Array]:
+        """Rates, observation and torques under `torque` from one inverse kinematics."""
         pose, pose_rate = state
         chains = reduced.chain_pose(params.geometry, pose)
         terms = reduced.task_terms_at(params, chains.frames, pose_rate)
@@ -69,16 +74,24 @@ class TaskModel:
         return Phase(pose_rate, reduced.pose_acceleration(terms, tau)), observation, tau
 
     def energy(self, params: RobotParams, state: Phase) -> Array:
+        """Kinetic plus potential energy () [J] of the assembled chains and platform."""
         a = reduced.assemble(params, state.position, state.velocity)
         return bodies.kinetic_energy(params, a.q, a.qdot) + bodies.potential_energy(params, a.q)
 
     def project(self, params: RobotParams, state: Phase) -> Phase:
+        """`state` unchanged: the pose is a minimal coordinate, with no drift to remove."""
         return state
 
     def settle(self, params: RobotParams, state: Phase) -> tuple[Phase, Array]:
+        """`(state, status(state))` (nothing to project)."""
         return state, self.status(params, state)
 
     def status(self, params: RobotParams, state: Phase) -> Array:
+        """() int32 status: `NOT_ASSEMBLED`, `TYPE_I_SINGULAR` or `OK`.
+
+        `NOT_ASSEMBLED` where a chain cannot reach its platform joint,
+        `TYPE_I_SINGULAR` where a type I margin is below `type_i_threshold`.
+        """
         chains = reduced.chain_pose(params.geometry, state.position)
         margin = jnp.min(reduced.type_i_margin(chains.frames))
         status = jnp.where(margin < self.type_i_threshold, TYPE_I_SINGULAR, OK)
@@ -87,21 +100,25 @@ class TaskModel:
     def diagnostics(
         self, params: RobotParams, state: Phase, status: Array | None = None
     ) -> Diagnostics:
+        """`Diagnostics` of the configuration inverse kinematics assembles at the pose."""
         a = reduced.assemble(params, state.position, state.velocity)
         status = self.status(params, state) if status is None else status
         return configuration_diagnostics(params, a.q, status)
 
     def platform_wrench(self, params: RobotParams, observation: Observation, tau: Array) -> Array:
+        """`tau_x = Jx^T Jq^-1 tau` (3,) at the observed configuration."""
         return platform_wrench(params.geometry, observation.pose, observation.theta, tau)
 
     def inverse_dynamics(
         self, params: RobotParams, observation: Observation, joint_acceleration: Array
     ) -> Array:
+        """`tau = M_theta thetaddot + b_theta` (3,) [N m] (see `Model.inverse_dynamics`)."""
         terms = reduced.assemble(params, observation.pose, observation.pose_rate).terms
         return reduced.torque_for_joint_acceleration(terms, joint_acceleration)
 
     def inverse_dynamics_task(
         self, params: RobotParams, observation: Observation, pose_acceleration: Array
     ) -> Array:
+        """`tau = J^-T (M_X Xddot + b_X)` (3,) [N m] (see `Model.inverse_dynamics_task`)."""
         terms = reduced.assemble(params, observation.pose, observation.pose_rate).terms
         return reduced.torque_for_pose_acceleration(terms, pose_acceleration)

@@ -62,6 +62,11 @@ def validate_measurements(
 ) -> Measurements:
     """Checks shapes, finiteness and times; returns float64 copies.
 
+    Args:
+      data: the trajectory, arrays of any float type.
+      source: what the data is called in messages (a file name).
+      csv_rows: name CSV rows (the header being row 1) instead of sample indices.
+
     Raises:
       ValueError: naming the sample (or CSV row) and column of the first problem:
         a wrong shape, a value that is not finite, times that do not increase
@@ -193,7 +198,11 @@ def read_measurements(path: str | Path) -> Measurements:
 
 
 def write_measurements(path: str | Path, data: Measurements) -> None:
-    """Writes a trajectory CSV that `read_measurements` reads back exactly."""
+    """Writes a trajectory CSV that `read_measurements` reads back exactly.
+
+    Columns `t`, `theta1..3` and the groups of `data` that are not None, at 17
+    significant digits.
+    """
     names, columns = ["t"], [np.asarray(data.t, float)[:, None]]
     for field, group in GROUPS.items():
         value = getattr(data, field)
@@ -270,15 +279,21 @@ def _scipy_splines():
 
 
 def smoothing_penalties(t: np.ndarray, values: np.ndarray, sigma: float | None = None):
-    """Smoothing-spline penalties (3,), one per column of `values` (N, 3), to reuse on
-    every dataset of the same kind (one GCV fit costs ~0.5 s for N = 1000, a fit
-    with a given penalty ~10 ms).
+    """Smoothing-spline penalties (3,), one per column of `values` (N, 3), for `derivatives`.
+
+    Worth computing once and reusing on every dataset of the same kind: a fit by
+    generalized cross-validation costs about fifty fits with a given penalty.
 
     With `sigma` None: the penalty generalized cross-validation chooses (found
     again by bisection on log10 of the penalty to the GCV fit's RMS residual,
     since SciPy does not return it). With a noise level `sigma`: the penalty at
     which the RMS residual equals it (Morozov's discrepancy principle; it
     smooths less than GCV, and the accelerations come out noisier).
+
+    Args:
+      t: (N,) increasing sample times [s].
+      values: (N, 3) the sampled signal (angles [rad] or rates [rad/s]).
+      sigma: its noise standard deviation (units of `values`), or None for GCV.
     """
     _, make_smoothing_spline = _scipy_splines()
     t = np.asarray(t, float)
@@ -304,7 +319,9 @@ class Noise(NamedTuple):
     """Standard deviations of white Gaussian measurement noise, per channel (0 for none).
 
     Attributes:
-      theta: [rad]. theta_rate: [rad/s]. tau: [N m].
+      theta: joint angle noise [rad].
+      theta_rate: joint rate noise [rad/s].
+      tau: torque noise [N m].
     """
 
     theta: float = 0.0
@@ -313,7 +330,13 @@ class Noise(NamedTuple):
 
 
 def add_noise(data: Measurements, noise: Noise, rng: np.random.Generator) -> Measurements:
-    """A copy of `data` with independent Gaussian noise added to the measured channels."""
+    """A copy of `data` with independent Gaussian noise added to the measured channels.
+
+    Args:
+      data: the trajectory.
+      noise: standard deviation of each channel (0: left as it is).
+      rng: the NumPy generator the noise is drawn from.
+    """
 
     def noisy(value, std):
         if value is None or std == 0:

@@ -23,7 +23,13 @@ from rrr3jax.identify.samples import Samples
 
 
 def torques(model, params, samples: Samples) -> Array:
-    """The model's inverse-dynamics torques (N, 3) along the measured motion."""
+    """The model's inverse-dynamics torques (N, 3) [N m] along the measured motion.
+
+    Args:
+      model: the dynamics model.
+      params: the robot whose inertia is evaluated.
+      samples: the prepared trajectory (its observations and accelerations).
+    """
     return jax.vmap(model.inverse_dynamics, in_axes=(None, 0, 0))(
         params, samples.observation, samples.theta_accel
     )
@@ -32,7 +38,15 @@ def torques(model, params, samples: Samples) -> Array:
 def residuals(
     model, parametrization: Parametrization, samples: Samples, tau_sigma: Array, u: Array
 ) -> Array:
-    """`weight (ID(u) - tau) / sigma_tau` (3 N,), sample-major (see `Samples.weight`)."""
+    """`weight (ID(u) - tau) / sigma_tau` (3 N,), sample-major (see `Samples.weight`).
+
+    Args:
+      model: the dynamics model.
+      parametrization: maps `u` to the robot.
+      samples: the prepared trajectory.
+      tau_sigma: () or (3,) torque noise standard deviation [N m].
+      u: (n,) the parametrization's variables.
+    """
     predicted = torques(model, parametrization.params(u), samples)
     return jnp.ravel(samples.weight[:, None] * (predicted - samples.tau) / tau_sigma)
 
@@ -47,8 +61,14 @@ def solve(
     scale: Array | None = None,
     max_iterations: int = 400,
 ) -> Solution:
-    """Minimizes the equation error from `u0` (n,), preconditioned by `scale` (n,)
-    (see `optimize.minimize`); pure, so it vmaps over datasets."""
+    """Minimizes the equation error by L-BFGS from `u0` (n,); pure, so it vmaps over datasets.
+
+    Arguments as for `residuals`; `scale` (n,) preconditions (see `optimize.minimize`),
+    `max_iterations` is static.
+
+    Returns:
+      The `Solution`, its `x` the estimate of `u`.
+    """
     return minimize(
         functools.partial(residuals, model, parametrization, samples, tau_sigma),
         u0,
@@ -59,5 +79,8 @@ def solve(
 
 @jax.jit
 def jacobian(model, parametrization: Parametrization, samples: Samples, tau_sigma, u) -> Array:
-    """`d residuals / d u` (3 N, n), for the Fisher information."""
+    """`d residuals / d u` (3 N, n) at `u` (n,), for the Fisher information.
+
+    Arguments as for `residuals`.
+    """
     return jax.jacfwd(functools.partial(residuals, model, parametrization, samples, tau_sigma))(u)

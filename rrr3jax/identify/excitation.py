@@ -51,9 +51,16 @@ class MultiSinePose(NamedTuple):
         return self.center + jnp.sum(self.amplitudes * jnp.sin(angle), 0)
 
     def pose(self, params: RobotParams, t: Array) -> Motion:
+        """Pose, twist and acceleration at time `t` () [s] (`params` unused)."""
         return _derivatives(self._pose_at, jnp.asarray(t, self.center.dtype))
 
     def joints(self, params: RobotParams, t: Array) -> Motion:
+        """Joint motion at time `t` () [s], by inverse kinematics of the pose for `params`.
+
+        The angles are unwrapped near `theta_start`; rates and accelerations are
+        their derivatives in t.
+        """
+
         def theta_at(s):
             theta = inverse_kinematics(params.geometry, self._pose_at(s)).theta
             return unwrap_near(theta, self.theta_start)
@@ -80,6 +87,10 @@ def multisine_pose(
       base_frequency: [Hz]; harmonic k runs at `k * base_frequency`.
       harmonics: the multiples of the base frequency in the signal.
       seed: shifts the phases of each coordinate so the three are not in step.
+      dtype: float dtype of the reference's leaves (default: JAX's default float).
+
+    Returns:
+      The `MultiSinePose`, its `theta_start` the joint angles at t = 0.
 
     Raises:
       ValueError: for a non-positive frequency or an empty set of harmonics.
@@ -126,6 +137,17 @@ def excitation_data(
     The controller is `ComputedTorque(model, space)` with gains `(kp, kd)` [1/s^2, 1/s]
     on the true robot, so the motion follows the reference closely; the robot
     starts on the reference.
+
+    Args:
+      model: the dynamics model of the true robot.
+      params: the true robot.
+      reference: the excitation, e.g. a `MultiSinePose`.
+      duration: simulated time [s].
+      dt: integrator step [s].
+      gains: `(kp, kd)` of the computed-torque controller, one number each.
+      space: "task" or "joint", the controller's error space.
+      save_every: integrator steps per saved sample.
+      integrator: a name of `rrr3jax.integrators.NAMES`.
 
     Returns:
       `(measurements, trajectory)`: a `Measurements` of `t`, `theta`, `theta_rate`

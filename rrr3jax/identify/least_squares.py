@@ -47,12 +47,20 @@ class LeastSquares(NamedTuple):
 
 
 def regressor_of(model, params: RobotParams, samples: Samples) -> np.ndarray:
-    """The stacked regressor (3 N, p) of the samples' motion (every sample)."""
+    """The stacked regressor (3 N, p) of the samples' motion (every sample), in float64."""
     return np.asarray(_stacked(model, params, samples.observation, samples.theta_accel), np.float64)
 
 
 def solve_base(stacked: np.ndarray, tau: np.ndarray, independent: np.ndarray) -> np.ndarray:
-    """`beta` minimizing `|tau - Y[:, independent] beta|` (columns scaled for conditioning)."""
+    """Base parameters `beta` (r,) minimizing `|tau - Y[:, independent] beta|`.
+
+    The columns are scaled to unit norm for the solve (conditioning), the result back.
+
+    Args:
+      stacked: (3 N, p) stacked regressor `Y`.
+      tau: (3 N,) torques [N m], sample-major.
+      independent: (r,) the columns kept (`Identifiability.independent`).
+    """
     columns = stacked[:, independent]
     norms = np.linalg.norm(columns, axis=0)
     solution, *_ = np.linalg.lstsq(columns / norms, tau, rcond=None)

@@ -106,9 +106,21 @@ class _Shifted:
 
 
 def upsample_torques(tau: Array, factor: int) -> Array:
-    """Torques (N, 3) at `factor` points per sample interval ((N - 1) factor + 1, 3),
-    by cubic Lagrange interpolation of the four nearest samples (cubic
-    extrapolation past the ends, so the end intervals are as accurate as the rest)."""
+    """Torques (N, 3) [N m] resampled at `factor` points per sample interval.
+
+    Cubic Lagrange interpolation of the four nearest samples, with cubic
+    extrapolation past the ends, so the end intervals are as accurate as the rest.
+
+    Args:
+      tau: (N, 3) torques at uniform sample times [N m].
+      factor: points per interval (static); 1 returns `tau`.
+
+    Returns:
+      ((N - 1) factor + 1, 3) torques, the samples at every `factor`-th row.
+
+    Raises:
+      ValueError: for fewer than 4 samples (with `factor` > 1).
+    """
     if factor == 1:
         return tau
     if tau.shape[0] < 4:
@@ -139,8 +151,20 @@ def shooting(
     control: str = "continuous",
     source: str = "<arrays>",
 ) -> Shooting:
-    """Cuts `samples` into segments of `segment_samples` intervals (the tail that does
-    not fill one is dropped).
+    """Cuts `samples` into segments of `segment_samples` intervals for multiple shooting.
+
+    The tail that does not fill a segment is dropped.
+
+    Args:
+      samples: the prepared trajectory, at uniform sample times.
+      segment_samples: L, sample intervals a segment.
+      substeps: integrator steps a sample interval.
+      control: "continuous" (torques resampled at the stage times) or "sampled"
+        (each held over its interval); see the module docstring.
+      source: what the data is called in messages.
+
+    Returns:
+      The `Shooting`.
 
     Raises:
       ValueError: for an unknown control mode, sampled control with substeps,
@@ -215,7 +239,23 @@ class Options(NamedTuple):
 def simulate_segment(
     model, params, theta0, rate0, guess, times, torques, start_time, dt, options, replay=None
 ):
-    """Joint angles and rates (L + 1, 3) simulated from one segment's initial joint state."""
+    """Joint angles and rates (L + 1, 3) each simulated from one segment's initial joint state.
+
+    Args:
+      model: the dynamics model.
+      params: the robot being estimated.
+      theta0, rate0: (3,) the segment's initial joint angles [rad] and rates [rad/s].
+      guess: (3,) pose near the start, for forward kinematics (full model).
+      times, torques: (K,) [s] from the segment start and (K, 3) [N m], the torques
+        replayed open loop.
+      start_time: () the segment's start in the record [s] (for `replay`).
+      dt: () sample interval [s].
+      options: the static `Options`.
+      replay: a `Replay` to run the config's controller instead, or None.
+
+    Returns:
+      `(theta, theta_rate)`, absolute joint angles [rad] and rates [rad/s].
+    """
     dtype = theta0.dtype
     if is_paper(model):
         theta_lin, pose_lin, jac = model.linearization(params)
@@ -271,7 +311,7 @@ _SEGMENT_AXES = Shooting(0, 0, 0, 0, 0, 0, 0, 0, None, None)
 
 
 def split(parametrization: Parametrization, z: Array, segments: int):
-    """`z` -> `(u (n,), start offsets (S, 6))`; offsets are in units of the noise levels."""
+    """`z` (n + 6 S,) -> `(u (n,), start offsets (S, 6))`, offsets in units of the noise levels."""
     n = parametrization.size
     return z[:n], z[n:].reshape(segments, 6)
 
@@ -328,7 +368,11 @@ def _outputs(model, options, parametrization, data, weights, replay, z):
 
 
 def residuals(model, options, parametrization, data: Shooting, weights: Weights, replay, z):
-    """Weighted output and continuity residuals (flat) at `z = (u, offsets)`."""
+    """Weighted output and continuity residuals (flat) at `z = (u, offsets)` (n + 6 S,).
+
+    Returns:
+      (S (L + 1) 6 + (S - 1) 6,) the output residuals, then the continuity residuals.
+    """
     outputs = _outputs(model, options, parametrization, data, weights, replay, z)
     output, continuity = _residuals(
         outputs, data, weights, split(parametrization, z, data.theta.shape[0])[1]
@@ -397,8 +441,10 @@ def solve(
     max_iterations: int = 40,
     first: str = "states",
 ):
-    """Minimizes the multiple-shooting output error from `z0 = (u, offsets)` by
-    Levenberg-Marquardt on the compiled `evaluate` (see `optimize.levenberg_marquardt`).
+    """Minimizes the multiple-shooting output error from `z0 = (u, offsets)` (n + 6 S,).
+
+    By Levenberg-Marquardt on the compiled `evaluate` (see
+    `optimize.levenberg_marquardt`).
 
     Two stages, then everything together: `first="states"` fits the segment start
     states with the parameters held (the right start from a good parameter guess,
@@ -451,7 +497,10 @@ def solve_lbfgs(
     options: Options,
     max_iterations: int = 300,
 ) -> Solution:
-    """The same minimization with optax's L-BFGS in one jitted loop (vmaps over
-    datasets, but compiles the gradient through the scan twice: slow on CPU)."""
+    """The output-error minimization with optax's L-BFGS in one jitted loop.
+
+    It vmaps over datasets, but compiles the gradient through the scan twice, which
+    is slow on the CPU; `rrr3jax.identify.identify` uses `solve`.
+    """
     fun = functools.partial(residuals, model, options, parametrization, data, weights, replay)
     return minimize(fun, z0, scale, max_iterations=max_iterations)

@@ -120,8 +120,10 @@ class Parametrization:
         return self.prior._replace(inertia=inertia)
 
     def raw(self, params: RobotParams) -> Array:
-        """`u` (n,) of the free fields of `params` (the inverse of `params`); positive
-        fields must be positive (they are clipped to 1e-12 of their scale)."""
+        """`u` (n,) of the free fields of `params`: the inverse of `params`.
+
+        Positive fields must be positive (they are clipped to 1e-12 of their scale).
+        """
         parts = []
         for field, scale in zip(self.free, self.scale, strict=True):
             value = getattr(params.inertia, field)
@@ -134,6 +136,11 @@ class Parametrization:
 
 def parametrization(model, prior: RobotParams, free=None) -> Parametrization:
     """The parametrization of `free` fields (default `default_free(model)`) around `prior`.
+
+    Args:
+      model: the dynamics model (the paper model uses fewer fields).
+      prior: the robot whose values are kept and set the scales.
+      free: names of `Inertia` fields to estimate, in any order.
 
     Raises:
       ValueError: for an unknown field, one the model does not use, or a repeat.
@@ -165,6 +172,14 @@ def unidentified(names, jacobian: np.ndarray, tolerance: float = 1e-7) -> list[s
     Each is written `0.71 rotor_1 - 0.71 proximal_inertia_1`: moving along it leaves
     the residuals unchanged to first order (singular value below `tolerance`
     times the largest, columns normalized).
+
+    Args:
+      names: (n,) names of the parameters, as `Parametrization.names()`.
+      jacobian: (m, n) residual Jacobian.
+      tolerance: relative singular value threshold.
+
+    Returns:
+      One string a combination, fields with no effect at all first.
     """
     j = np.asarray(jacobian, float)
     norms = np.linalg.norm(j, axis=0)

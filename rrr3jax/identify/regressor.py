@@ -196,8 +196,15 @@ def identifiability(
 
     Columns are normalized first (the parameters have different units); a column
     is dependent where its distance from the span of the earlier kept columns is
-    below `tolerance` (relative). Raises `ValueError` if a column is all zeros
-    and the regressor has no rows.
+    below `tolerance` (relative); a column of zeros is dependent.
+
+    Args:
+      stacked: (3 N, p) the stacked regressor.
+      names: (p,) names of the linear parameters.
+      tolerance: relative threshold of the rank decision.
+
+    Raises:
+      ValueError: for a regressor without rows or whose columns do not match `names`.
     """
     y = np.asarray(stacked, float)
     if y.ndim != 2 or y.shape[0] == 0 or y.shape[1] != len(names):

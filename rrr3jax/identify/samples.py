@@ -1,5 +1,8 @@
-"""From validated measurements to the states a model sees: poses by forward kinematics,
-rates and accelerations by differentiation, observations in the model's coordinates."""
+"""From validated measurements to the states a model sees.
+
+Poses by forward kinematics, rates and accelerations by differentiation,
+observations in the model's coordinates.
+"""
 
 from __future__ import annotations
 
@@ -72,9 +75,16 @@ def _row(index: int, csv_rows: bool) -> str:
 def poses_from_joints(
     geometry: Geometry, theta: np.ndarray, guess, source: str = "<arrays>", csv_rows=False
 ) -> np.ndarray:
-    """Platform poses (N, 3) for joint angles (N, 3) by forward kinematics, each
-    from the previous pose; the first from `guess` (3,), or else from the assembly
-    mode in the configured working modes nearest to it.
+    """Platform poses (N, 3) for joint angles (N, 3) [rad] by forward kinematics.
+
+    Each from the previous pose; the first from `guess` (3,), or else from the
+    assembly mode in the configured working modes nearest to it.
+
+    Args:
+      geometry: the mechanism and its working modes.
+      theta: (N, 3) joint angles [rad].
+      guess: (3,) pose near the first sample (x [m], y [m], phi [rad]).
+      source, csv_rows: how messages name the data (as for `validate_measurements`).
 
     Raises:
       ValueError: naming the first row where no pose closes the chains, or where
@@ -147,6 +157,11 @@ def prepare(
         `rrr3jax.identify.data.derivatives`); smoothing None chooses the penalties
         by GCV (`smoothing_penalties`). With smoothing, the samples within twice the
         spline's bandwidth `penalty^(1/4)` [s] of either end get weight 0.
+      source, csv_rows: how messages name the data (as for `validate_measurements`).
+
+    Raises:
+      ValueError: where no pose closes the chains or the working modes change
+        (naming the row), or where smoothing leaves too few samples.
     """
     dtype = params.gravity.dtype
     exact = method != "spline" or (smoothing is not None and np.all(np.asarray(smoothing) == 0))

@@ -35,7 +35,8 @@ class Study(NamedTuple):
       method: the estimator.
       names: (r,) base parameter names.
       truth: (r,) true base parameters.
-      estimates: (K, r). standard_errors: (K, r) Fisher standard errors of each.
+      estimates: (K, r) the estimates.
+      standard_errors: (K, r) Fisher standard errors of each.
     """
 
     method: str
@@ -55,12 +56,15 @@ class Study(NamedTuple):
         return (self.estimates - self.truth) / self.standard_errors
 
     def coverage(self, k: float = 2.0) -> float:
-        """Fraction of (dataset, parameter) pairs with the truth within k standard errors."""
+        """Fraction () of (dataset, parameter) pairs with the truth within `k` standard errors."""
         return float(np.mean(np.abs(self.z_scores) <= k))
 
     def markdown(self) -> str:
-        """Per base parameter: mean and spread of the relative error, the spread the
-        Fisher information predicts, and the 2-sigma coverage."""
+        """A markdown table: per base parameter, the relative error and its predicted spread.
+
+        The mean and spread of the relative error, the spread the Fisher information
+        predicts, and above the table the 2- and 3-sigma coverage.
+        """
         rel = self.relative_error
         predicted = np.mean(self.standard_errors, 0) / np.abs(self.truth)
         lines = [
@@ -114,6 +118,9 @@ def noise_study(
         not measured, by GCV otherwise.
       output_error_records: run the output error on the first this many copies only.
       identify_options: passed to `identify` for the reference and the output error.
+
+    Returns:
+      `{estimator name: Study}`.
     """
     from rrr3jax.problem import build_problem
 

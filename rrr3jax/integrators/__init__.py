@@ -3,6 +3,13 @@
 Every integrator has the signature `step(vector_field, state, t, dt) -> Phase`
 (see `Integrator`); `get(name)` maps a config name to one. Importing an
 integrator's module registers it under its name.
+
+Examples:
+  >>> from rrr3jax import integrators
+  >>> integrators.NAMES
+  ('euler', 'heun', 'rk4', 'semi_implicit_euler')
+  >>> integrators.get("rk4") is integrators.rk4, integrators.ORDER["rk4"]
+  (True, 4)
 """
 
 from rrr3jax.integrators.base import Integrator as Integrator

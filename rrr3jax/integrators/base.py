@@ -154,7 +154,8 @@ def chained_stages(
     weights: Sequence[float],
     stage_loop: bool,
 ) -> Any:
-    """One step of an explicit Runge-Kutta method whose stage i uses only stage i - 1:
+    """One step of an explicit Runge-Kutta method whose stage i uses only stage i - 1.
+
     `k_i = f(t + c_i dt, y + c_i dt k_{i-1})`, `y_{n+1} = y + dt sum_i b_i k_i`.
 
     With `stage_loop` the stages are the iterations of one loop, each under

@@ -19,6 +19,9 @@ def rk4(
 ) -> Phase:
     """One classic RK4 step (four rate evaluations, `chained_stages`).
 
+    `k1 = f(t, y)`, `k2 = f(t + dt/2, y + dt/2 k1)`, `k3 = f(t + dt/2, y + dt/2 k2)`,
+    `k4 = f(t + dt, y + dt k3)`, `y_{n+1} = y + dt (k1 + 2 k2 + 2 k3 + k4) / 6`.
+
     Args:
       vector_field: `vector_field(t, state) -> Phase` of rates.
       state: the state at `t`, leaves of any shape.
@@ -28,6 +31,20 @@ def rk4(
 
     Returns:
       The state at `t + dt`, with the structure and leaf dtypes of `state`.
+
+    Examples:
+      One step of 0.1 s of the oscillator `q'' = -q` from `q = 1` at rest
+      (`cos(0.1) = 0.99500417`):
+
+      >>> import jax.numpy as jnp
+      >>> import numpy as np
+      >>> from rrr3jax.integrators import rk4
+      >>> from rrr3jax.phase import Phase
+      >>> def oscillator(t, state):
+      ...     return Phase(state.velocity, -state.position)
+      >>> state = rk4(oscillator, Phase(jnp.array([1.0]), jnp.array([0.0])), 0.0, 0.1)
+      >>> np.asarray(state.position).round(6)
+      array([0.995004])
     """
     return chained_stages(
         vector_field, state, t, dt, (0.0, 0.5, 0.5, 1.0), (1 / 6, 1 / 3, 1 / 3, 1 / 6), stage_loop

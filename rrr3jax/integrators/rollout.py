@@ -53,6 +53,21 @@ def integrate(
     Raises:
       ValueError: if `num_steps` or `save_every` is not a static int >= 1, or
         `save_every` does not divide `num_steps`.
+
+    Examples:
+      The oscillator `q'' = -q` over 1 s in 10 RK4 steps, saved every 5
+      (`cos(1) = 0.5403023`):
+
+      >>> import jax.numpy as jnp
+      >>> import numpy as np
+      >>> from rrr3jax.integrators import integrate, rk4
+      >>> from rrr3jax.phase import Phase
+      >>> def oscillator(t, state):
+      ...     return Phase(state.velocity, -state.position)
+      >>> start = Phase(jnp.array([1.0]), jnp.array([0.0]))
+      >>> final, saved, times = integrate(rk4, oscillator, start, 0.0, 0.1, 10, save_every=5)
+      >>> np.asarray(final.position).round(6), saved.position.shape, times.tolist()
+      (array([0.540303]), (2, 1), [0.5, 1.0])
     """
     num_steps = _static_count("num_steps", num_steps)
     save_every = _static_count("save_every", save_every)

@@ -84,7 +84,17 @@ def _golden_section_min(f, lo, hi, iterations: int = 60):
 def assembly_modes(
     geometry: Geometry, theta: Array, grid_size: int = 2048, tolerance: float = 1e-10
 ) -> AssemblyModes:
-    """Every real assembly mode (at most 6) for actuated angles `theta` (3,) [rad]."""
+    """Every real assembly mode (at most 6) for given actuated angles.
+
+    Args:
+      geometry: the mechanism.
+      theta: (3,) actuated joint angles [rad].
+      grid_size: points of the periodic grid in phi that brackets the roots (static).
+      tolerance: largest loop-closure error [m] of a verified mode.
+
+    Returns:
+      The `AssemblyModes`, padded to `MAX_ASSEMBLY_MODES` poses (3,) each.
+    """
     b = elbows(geometry, theta)
     residual_of = lambda phi: _position_and_residual(geometry, b, phi)[1]  # noqa: E731
     grid = jnp.linspace(-jnp.pi, jnp.pi, grid_size + 1)[:-1]

@@ -38,7 +38,19 @@ class FKResult(NamedTuple):
 
 
 def closure_residual(geometry: Geometry, pose: Array, theta: Array) -> Array:
-    """`(|C_i - B_i|^2 - l2_i^2) / (2 l2_i)` (3,) [m]: zero where chain i is closed."""
+    """Loop-closure residuals `(|C_i - B_i|^2 - l2_i^2) / (2 l2_i)`, zero where chain i closes.
+
+    Their Jacobian in the pose is the screw Jacobian `Jx` (eq. 17) on the
+    closure manifold.
+
+    Args:
+      geometry: the mechanism.
+      pose: (3,) platform pose (x [m], y [m], phi [rad]).
+      theta: (3,) actuated joint angles [rad].
+
+    Returns:
+      (3,) residuals [m].
+    """
     d = platform_joints(geometry, pose) - elbows(geometry, theta)
     l2 = geometry.distal_length
     return (jnp.sum(d * d, -1) - l2**2) / (2.0 * l2)
@@ -61,10 +73,21 @@ def forward_kinematics(
     iterations: int = 20,
     tolerance: float = 1e-10,
 ) -> FKResult:
-    """Pose (3,) closing every chain for actuated angles `theta` (3,), from `guess` (3,).
+    """The platform pose closing every chain for given actuated angles, by Newton from a guess.
 
     Newton converges to the assembly mode whose basin holds the guess; use
-    `assembly_modes` for all of them. `iterations` is static.
+    `assembly_modes` for all of them. Differentiable in `geometry` and `theta`
+    through the implicit function theorem.
+
+    Args:
+      geometry: the mechanism.
+      theta: (3,) actuated joint angles [rad].
+      guess: (3,) starting pose (x [m], y [m], phi [rad]).
+      iterations: Newton iterations (static).
+      tolerance: largest loop-closure error [m] reported `CONVERGED`.
+
+    Returns:
+      The `FKResult`: pose (3,), closure residual () [m] and status ().
     """
 
     def solve(_, initial):

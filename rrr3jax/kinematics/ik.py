@@ -1,4 +1,9 @@
-"""Inverse kinematics of the 3RRR in closed form, for all 8 working modes."""
+"""Inverse kinematics of the 3RRR in closed form, for all 8 working modes.
+
+Each chain is a triangle `A_i B_i C_i` with two known sides (`l1_i`, `l2_i`) and
+the third, `|C_i - A_i|`, given by the pose: the elbow angle follows from the law
+of cosines, and the working mode of the chain picks the sign of the elbow.
+"""
 
 from __future__ import annotations
 
@@ -35,8 +40,32 @@ class IKResult(NamedTuple):
 
 
 def inverse_kinematics(geometry: Geometry, pose: Array) -> IKResult:
-    """Actuated angles for a platform pose (3,) `(x, y, phi)` in the working modes of
-    `geometry.working_modes` (+1 where `cross(C_i - A_i, B_i - A_i) > 0`)."""
+    """Actuated angles for a platform pose, in the working modes of `geometry`.
+
+    Args:
+      geometry: the mechanism; `geometry.working_modes` (3,) picks each elbow, +1
+        where `cross(C_i - A_i, B_i - A_i) > 0`.
+      pose: (3,) platform pose (x [m], y [m], phi [rad]).
+
+    Returns:
+      The `IKResult`: angles (3,) [rad], distal angles (3,) [rad], per-chain status
+      and reach margins. A chain out of reach gets the angle of its nearest
+      stretched or folded configuration and a nonzero status.
+
+    Examples:
+      canonical-1 at its home pose, the platform centroid at the base centroid:
+
+      >>> import jax.numpy as jnp
+      >>> import numpy as np
+      >>> from rrr3jax import robots
+      >>> from rrr3jax.kinematics import inverse_kinematics
+      >>> geometry = robots.load("canonical-1").params.geometry
+      >>> ik = inverse_kinematics(geometry, jnp.array([0.75, 0.4330127, 0.0]))
+      >>> np.asarray(ik.theta).round(6)
+      array([ 1.387443,  3.481838, -0.706952])
+      >>> ik.status.tolist()
+      [0, 0, 0]
+    """
     to_platform = platform_joints(geometry, pose) - geometry.base
     reach = safe_norm(to_platform)
     l1, l2 = geometry.proximal_length, geometry.distal_length
@@ -56,7 +85,16 @@ def inverse_kinematics(geometry: Geometry, pose: Array) -> IKResult:
 
 
 def working_modes_of(geometry: Geometry, pose: Array, theta: Array) -> Array:
-    """Elbow signs (3,) of an assembled configuration: `sign(cross(C_i - A_i, B_i - A_i))`."""
+    """Elbow signs of an assembled configuration: `sign(cross(C_i - A_i, B_i - A_i))`.
+
+    Args:
+      geometry: the mechanism (its own `working_modes` are not read).
+      pose: (3,) platform pose (x [m], y [m], phi [rad]).
+      theta: (3,) actuated joint angles [rad].
+
+    Returns:
+      (3,) +1.0 or -1.0 per chain (+1 where the cross product is 0).
+    """
     to_platform = platform_joints(geometry, pose) - geometry.base
     to_elbow = geometry.proximal_length[:, None] * direction(theta)
     cross = to_platform[:, 0] * to_elbow[:, 1] - to_platform[:, 1] * to_elbow[:, 0]

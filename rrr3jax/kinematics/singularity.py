@@ -18,30 +18,56 @@ from rrr3jax.params import Geometry
 
 
 def characteristic_length(geometry: Geometry) -> Array:
-    """Platform circumradius [m]: converts the rotation column of `Jx` to metres."""
+    """Platform circumradius () [m]: the length that makes the phi column of `Jx` unitless."""
     return jnp.max(jnp.sqrt(jnp.sum(geometry.platform**2, -1)))
 
 
 def normalized_jacobian_x(geometry: Geometry, pose: Array, theta: Array) -> Array:
-    """`Jx` (3, 3) with its phi column divided by the characteristic length (unitless)."""
+    """`Jx` (3, 3) with its phi column divided by the characteristic length (unitless).
+
+    Args:
+      geometry: the mechanism.
+      pose: (3,) platform pose (x [m], y [m], phi [rad]).
+      theta: (3,) actuated joint angles [rad].
+    """
     jx = jacobian_x(geometry, pose, theta)
     return jx.at[:, 2].divide(characteristic_length(geometry))
 
 
 def type_i_margins(geometry: Geometry, pose: Array, theta: Array) -> Array:
-    """Per-chain type I margins (3,): `|Jq_ii| / l1_i = |sin(psi_i - theta_i)|`."""
+    """Per-chain type I margins (3,) in [0, 1]: `|Jq_ii| / l1_i = |sin(psi_i - theta_i)|`.
+
+    Args:
+      geometry: the mechanism.
+      pose: (3,) platform pose (x [m], y [m], phi [rad]).
+      theta: (3,) actuated joint angles [rad].
+    """
     return jnp.abs(jacobian_q_diagonal(geometry, pose, theta)) / geometry.proximal_length
 
 
 def type_ii_margin(geometry: Geometry, pose: Array, theta: Array) -> Array:
-    """Type II margin (): `|det Jx_n| / prod_i |row_i(Jx_n)|`, Hadamard's ratio of the
-    normalized `Jx`: 1 for orthogonal wrenches, 0 at a parallel singularity."""
+    """Type II margin () in [0, 1]: Hadamard's ratio of the normalized `Jx`.
+
+    `|det Jx_n| / prod_i |row_i(Jx_n)|`: 1 for orthogonal wrenches, 0 at a parallel
+    singularity.
+
+    Args:
+      geometry: the mechanism.
+      pose: (3,) platform pose (x [m], y [m], phi [rad]).
+      theta: (3,) actuated joint angles [rad].
+    """
     jx = normalized_jacobian_x(geometry, pose, theta)
     return jnp.abs(det3(jx)) / jnp.prod(jnp.sqrt(jnp.sum(jx * jx, -1)))
 
 
 def dexterity(geometry: Geometry, pose: Array, theta: Array) -> Array:
-    """Inverse condition number (): of `J = Jq^-1 Jx_n`, in [0, 1] (0 at either singularity)."""
+    """Inverse condition number () of `J = Jq^-1 Jx_n`, in [0, 1] (0 at either singularity).
+
+    Args:
+      geometry: the mechanism.
+      pose: (3,) platform pose (x [m], y [m], phi [rad]).
+      theta: (3,) actuated joint angles [rad].
+    """
     jq = jacobian_q_diagonal(geometry, pose, theta)
     # Where some Jq_ii is exactly 0 (a stretched or folded chain, e.g. every chain IK
     # reports out of reach) J is unbounded: dexterity 0. The SVD then gets a stand-in
@@ -78,7 +104,13 @@ class SingularityMeasures(NamedTuple):
 
 
 def singularity_measures(geometry: Geometry, pose: Array, theta: Array) -> SingularityMeasures:
-    """All measures for a pose (3,) and actuated angles (3,)."""
+    """Every measure of `SingularityMeasures` at one configuration.
+
+    Args:
+      geometry: the mechanism.
+      pose: (3,) platform pose (x [m], y [m], phi [rad]).
+      theta: (3,) actuated joint angles [rad].
+    """
     jq = jnp.abs(jacobian_q_diagonal(geometry, pose, theta))
     s = jnp.linalg.svd(normalized_jacobian_x(geometry, pose, theta), compute_uv=False)
     return SingularityMeasures(
