@@ -21,9 +21,11 @@ import sys
 
 import mujoco
 import numpy as np
-from common import KD, KP, REPO
+from common import KD, KP, REPO, ROBOT
 from mujoco import rollout as mj_rollout
 from scipy.integrate import solve_ivp
+
+from rrr3jax import robots
 
 sys.path.insert(0, str(REPO / "tests"))
 import reference_model  # noqa: E402
@@ -259,8 +261,9 @@ def numpy_trajectory(params, home, set_point, dt, num_steps) -> np.ndarray:
 # --- The reference model (tests/reference_model.py) -------------------------------------------
 
 
-def reference_robot(config_path):
-    return reference_model.ReferenceRobot.from_toml(config_path)
+def reference_robot():
+    """canonical-1 in `tests/reference_model.py`'s terms."""
+    return reference_model.ReferenceRobot.from_toml(robots.path(ROBOT))
 
 
 def _reference_field(robot, set_point, kp=KP, kd=KD):

@@ -14,11 +14,13 @@ runs through.
 
 from __future__ import annotations
 
+import datetime
 import json
 import os
 import platform
 import resource
 import statistics
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -36,15 +38,7 @@ DT = 1e-3  # [s]
 HORIZON = 1.0  # [s]
 NUM_STEPS = int(round(HORIZON / DT))
 REFERENCE_DT = 1e-4  # [s], the reference solution (ConstrainedModel, RK4, float64)
-
-
-def canonical_path() -> Path:
-    """canonical-1.toml in the shared folder beside the checkout, or inside it."""
-    for candidate in (REPO.parent / "shared", REPO / "shared"):
-        path = candidate / "configs" / "canonical-1.toml"
-        if path.exists():
-            return path
-    raise FileNotFoundError("canonical-1.toml not found beside or inside the repository")
+ROBOT = "canonical-1"  # the packaged robot every benchmark simulates (`rrr3jax.robots`)
 
 
 def step_scales(batch: int) -> np.ndarray:
@@ -81,6 +75,28 @@ def machine() -> dict:
     )
 
 
+def provenance() -> dict:
+    """The code and the time a result was measured at: `commit` (short hash of the
+    checkout's HEAD, with `+modified` when tracked files outside `benchmarks/results`
+    differ from it; None outside a git checkout) and `date` (UTC, ISO 8601)."""
+    date = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    git = ["git", "-C", str(REPO)]
+    try:
+        commit = subprocess.run(
+            git + ["rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+        changed = subprocess.run(
+            git
+            + ["status", "--porcelain", "--untracked-files=no", "--", ".", ":!benchmarks/results"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return dict(commit=None, date=date)
+    return dict(commit=commit + ("+modified" if changed else ""), date=date)
+
+
 def cpu_seconds() -> float:
     """User plus system CPU time of this process and its threads [s]."""
     usage = resource.getrusage(resource.RUSAGE_SELF)
@@ -113,7 +129,7 @@ def measure(run: Callable[[], object], repeats: int, warmup: int = 1) -> dict:
 def alternated(calls: dict[str, Callable[[], object]], rounds: int) -> dict:
     """Each of `calls` (blocking) once to warm, then `rounds` rounds calling each in turn:
     per call, the median and fastest wall time and the median CPU time [s]. Alternating
-    spreads this machine's drift over all of them alike."""
+    spreads the machine's drift over all of them alike."""
     walls, cpus = {key: [] for key in calls}, {key: [] for key in calls}
     for call in calls.values():
         call()

@@ -2,6 +2,7 @@
 checkpointing the scan.
 
     python benchmarks/gradient_memory.py [--quick]
+    python benchmarks/gradient_memory.py --report    # rewrite the .md from the .json only
 
 The gradient is that of the tuning loss (`rrr3jax.losses.Loss`, ISE + effort) with
 respect to the per-joint gains, through `rrr3jax.simulate.rollout` (RK4, dt = 1 ms,
@@ -13,9 +14,10 @@ a saved sample every 10 steps), for
 
 Memory is XLA's `memory_analysis()` of the compiled gradient: `temp_size_in_bytes`
 (the buffers live during the call: the scan's stored residuals dominate), which
-is what checkpointing bounds. `rollout(..., checkpoint=True)` keeps one state per
-saved sample and recomputes the 10 steps between them (`jax.checkpoint` on the
-block and on the step), so memory grows with the saved samples, not the steps.
+is what checkpointing bounds. `rollout(..., checkpoint=True)` stores one state per
+step and recomputes the step from it, and keeps one state per saved sample,
+recomputing the 10 steps between them (`jax.checkpoint` on the step and on the
+block), so memory grows with the saved samples, not the steps.
 Run time: median of 5 calls after compilation (`block_until_ready`).
 
 Writes `benchmarks/results/gradient_memory.json` and `.md`.
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
@@ -36,31 +39,25 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from common import ROBOT, provenance  # noqa: E402
 
-from rrr3jax.config import config_from_dict, config_to_dict, load_config  # noqa: E402
+from rrr3jax import robots  # noqa: E402
+from rrr3jax.config import config_from_dict, config_to_dict  # noqa: E402
 from rrr3jax.losses import Loss  # noqa: E402
 from rrr3jax.objective import Parametrization, ProblemParts, objective  # noqa: E402
 from rrr3jax.problem import build_problem  # noqa: E402
 from rrr3jax.scenarios import make_scenarios  # noqa: E402
 
-HERE = Path(__file__).resolve().parent
-REPO = HERE.parent
-RESULTS = HERE / "results"
+RESULTS = Path(__file__).resolve().parent / "results"
 DT, SAVE_EVERY = 1e-3, 10
 LOSS = Loss(ise=1.0, effort=0.01, error_scale=0.005, torque_scale=0.1)
 HORIZONS = {"paper": (0.25, 0.5, 1.0, 2.0, 4.0, 8.0), "full": (0.25, 1.0)}
 QUICK = {"paper": (0.25, 1.0), "full": (0.25,)}
 
 
-def canonical() -> Path:
-    for root in (REPO.parent, REPO):
-        if (path := root / "shared" / "configs" / "canonical-1.toml").exists():
-            return path
-    raise FileNotFoundError("shared/configs/canonical-1.toml not found")
-
-
 def problem_for(model: str, horizon: float):
-    data = config_to_dict(load_config(canonical()))
+    """canonical-1 in `model` ("paper" or "full") under PD + gravity compensation."""
+    data = config_to_dict(robots.load(ROBOT))
     if model == "paper":
         data["model"] = {"kind": "paper", "reading": "eq31"}
         data["controller"] = dict(kind="pd_gravity", kp=20.0, kd=3.0, target_joints=[0.005] * 3)
@@ -107,11 +104,57 @@ def measure(model: str, horizon: float, checkpoint: bool) -> dict:
     )
 
 
+def markdown(document: dict) -> str:
+    """`gradient_memory.md` from the document `main` writes to `gradient_memory.json`."""
+    rows = document["rows"]
+    lines = [
+        "# Gradient memory against the horizon (`benchmarks/gradient_memory.py`)",
+        "",
+        f"RK4, dt = {document['dt_s'] * 1e3:g} ms, a saved sample every "
+        f"{document['save_every']} steps; XLA CPU temp bytes of the compiled gradient of "
+        "ISE + effort with respect to the per-joint gains.",
+        "",
+        "| model | horizon [s] | steps | temp, no checkpoint [MiB] | temp, checkpoint [MiB] "
+        "| ratio | run, no checkpoint [ms] | run, checkpoint [ms] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        if row["checkpoint"]:
+            continue
+        twin = next(
+            r for r in rows
+            if (r["model"], r["horizon_s"]) == (row["model"], row["horizon_s"]) and r["checkpoint"]
+        )  # fmt: skip
+        lines.append(
+            f"| {row['model']} | {row['horizon_s']:g} | {row['num_steps']} "
+            f"| {row['temp_bytes'] / 2**20:.3f} | {twin['temp_bytes'] / 2**20:.3f} "
+            f"| {row['temp_bytes'] / max(twin['temp_bytes'], 1):.1f} "
+            f"| {row['run_median_s'] * 1e3:.1f} | {twin['run_median_s'] * 1e3:.1f} |"
+        )
+    machine = document["machine"]
+    run = f"Machine: {machine['platform']}, jax {machine['jax']}"
+    if document.get("commit"):
+        run += f"; commit {document['commit']}, {document['date']}"
+    if document.get("load_average"):
+        before, after = document["load_average"]
+        run += f"; 1-minute load average {before:.1f} before, {after:.1f} after"
+    return "\n".join(lines + ["", run + ".", ""])
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer horizons (a smoke run)")
+    parser.add_argument(
+        "--report", action="store_true", help="rewrite the .md from the .json, measure nothing"
+    )
     args = parser.parse_args(argv)
+    if args.report:
+        document = json.loads((RESULTS / "gradient_memory.json").read_text())
+        (RESULTS / "gradient_memory.md").write_text(markdown(document))
+        print(markdown(document))
+        return 0
     horizons = QUICK if args.quick else HORIZONS
+    load_before = os.getloadavg()[0]
     rows = []
     for model, values in horizons.items():
         for horizon in values:
@@ -141,36 +184,14 @@ def main(argv=None) -> int:
             jax=jax.__version__,
             backend=jax.default_backend(),
         ),
+        load_average=[load_before, os.getloadavg()[0]],
+        **provenance(),
         rows=rows,
     )
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "gradient_memory.json").write_text(json.dumps(document, indent=2) + "\n")
-    lines = [
-        "# Gradient memory against the horizon (`benchmarks/gradient_memory.py`)",
-        "",
-        f"RK4, dt = {DT * 1e3:g} ms, a saved sample every {SAVE_EVERY} steps; XLA CPU temp bytes",
-        "of the compiled gradient of ISE + effort with respect to the per-joint gains.",
-        "",
-        "| model | horizon [s] | steps | temp, no checkpoint [MiB] | temp, checkpoint [MiB] "
-        "| ratio | run, no checkpoint [ms] | run, checkpoint [ms] |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for row in rows:
-        if row["checkpoint"]:
-            continue
-        twin = next(
-            r for r in rows
-            if (r["model"], r["horizon_s"]) == (row["model"], row["horizon_s"]) and r["checkpoint"]
-        )  # fmt: skip
-        lines.append(
-            f"| {row['model']} | {row['horizon_s']:g} | {row['num_steps']} "
-            f"| {row['temp_bytes'] / 2**20:.3f} | {twin['temp_bytes'] / 2**20:.3f} "
-            f"| {row['temp_bytes'] / max(twin['temp_bytes'], 1):.1f} "
-            f"| {row['run_median_s'] * 1e3:.1f} | {twin['run_median_s'] * 1e3:.1f} |"
-        )
-    lines += ["", f"Machine: {platform.platform()}, jax {jax.__version__}.", ""]
-    (RESULTS / "gradient_memory.md").write_text("\n".join(lines))
-    print("\n".join(lines))
+    (RESULTS / "gradient_memory.md").write_text(markdown(document))
+    print(markdown(document))
     return 0
 
 

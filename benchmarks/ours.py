@@ -19,9 +19,9 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-from common import KD, KP, canonical_path, set_point_poses
+from common import KD, KP, ROBOT, set_point_poses
 
-from rrr3jax.config import load_config
+from rrr3jax import robots
 from rrr3jax.controllers import PD, Gains, JointSetpoint
 from rrr3jax.dynamics.constrained import ConstrainedModel
 from rrr3jax.dynamics.paper import PaperModel
@@ -42,7 +42,7 @@ DTYPES = {"float64": jnp.float64, "float32": jnp.float32}
 @functools.cache
 def robot(dtype_name: str):
     """`(params, home pose)` of canonical-1 in a dtype."""
-    config = load_config(canonical_path(), dtype=DTYPES[dtype_name])
+    config = robots.load(ROBOT, dtype=DTYPES[dtype_name])
     params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, DTYPES[dtype_name]), config.params)
     return params, jnp.asarray(config.initial_pose, DTYPES[dtype_name])
 

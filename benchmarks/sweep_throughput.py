@@ -2,6 +2,7 @@
 
     python benchmarks/sweep_throughput.py                      # batch 1 .. 16384, full model
     python benchmarks/sweep_throughput.py --model paper --max-batch 4096 --steps 50
+    python benchmarks/sweep_throughput.py --report    # rewrite the .md from the .json only
 
 For each batch size (powers of 4) the script sweeps `gains.kp` over that many
 elements of canonical-1 in one chunk through `rrr3jax.sweep.sweep`: the first
@@ -32,22 +33,22 @@ import sys
 import time
 from pathlib import Path
 
+from common import ROBOT, provenance
+
 RESULTS = Path(__file__).resolve().parent / "results"
-REPO = Path(__file__).resolve().parents[1]
-CANONICAL = [root / "shared" / "configs" / "canonical-1.toml" for root in (REPO.parent, REPO)]
 
 
 def _problem(model: str, steps: int, dt: float):
+    """canonical-1 under a PD (paper model) or PD + gravity compensation (full model)."""
     import tomllib
 
     import jax.numpy as jnp
 
+    from rrr3jax import robots
     from rrr3jax.config import config_from_dict
     from rrr3jax.problem import build_problem
 
-    path = next(p for p in CANONICAL if p.exists())
-    with path.open("rb") as file:
-        data = tomllib.load(file)
+    data = tomllib.loads(robots.text(ROBOT))
     target = [0.77, 0.45, 0.02]
     if model == "paper":
         data["model"] = {"kind": "paper"}
@@ -125,7 +126,9 @@ def markdown(report: dict) -> str:
         "# Sweep throughput",
         "",
         f"`python benchmarks/sweep_throughput.py {' '.join(s['argv'])}` on {s['machine']} "
-        f"({s['cpus']} CPUs), jax {s['jax']}: {s['model']} model, {s['steps']} rk4 steps "
+        f"({s['cpus']} CPUs), jax {s['jax']}"
+        + (f", commit {s['commit']}, {s['date']}" if s.get("commit") else "")
+        + f": {s['model']} model, {s['steps']} rk4 steps "
         f"of {s['dt']} s an element, median of at least {s['repeats']} runs (and at least "
         f"{s['min_time']} s of them) after a compiling call.",
         "",
@@ -143,7 +146,8 @@ def markdown(report: dict) -> str:
     lines += [
         "",
         f"1-minute load average {before:.1f} before and {after:.1f} after, on {s['cpus']} "
-        "CPUs: other work shared the machine, so ratios are rough where it exceeds the CPUs.",
+        "CPUs (a load above the CPUs means other processes competed for them, and the "
+        "ratios are rough).",
     ]
     lines += ["", "Devices: 1: " + ", ".join(report["runs"]["1"]["info"]["devices"])]
     lines += ["2: " + ", ".join(report["runs"]["2"]["info"]["devices"]), ""]
@@ -161,8 +165,16 @@ def main(argv=None) -> None:
     )
     parser.add_argument("--max-batch", type=int, default=16384)
     parser.add_argument("--batches", type=lambda s: [int(b) for b in s.split(",")])
+    parser.add_argument(
+        "--report", action="store_true", help="rewrite the .md from the .json, measure nothing"
+    )
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.report:
+        report = json.loads((RESULTS / "sweep_throughput.json").read_text())
+        (RESULTS / "sweep_throughput.md").write_text(markdown(report))
+        print(markdown(report))
+        return
     if args.batches is None:
         args.batches = [4**k for k in range(8) if 4**k <= args.max_batch]
     if args.worker:
@@ -185,6 +197,7 @@ def main(argv=None) -> None:
             cpus=os.cpu_count(),
             jax=jax.__version__,
             load_average=[load_before, os.getloadavg()[0]],
+            **provenance(),
         ),
         runs=runs,
     )

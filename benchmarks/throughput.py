@@ -1,20 +1,22 @@
 """Throughput of rrr3jax against MuJoCo, NumPy and SciPy on this machine, in one run.
 
-    python benchmarks/throughput.py            # everything (about an hour on 2 quiet cores)
+    python benchmarks/throughput.py            # everything (about 45 min on 2 cores)
     python benchmarks/throughput.py --quick    # smoke run: few batches, one repeat
     python benchmarks/throughput.py --sections grid mujoco report
+    python benchmarks/throughput.py --sections report   # rewrite the page, measure nothing
 
-Sections (each writes `benchmarks/results/throughput_<section>.json`; `report`
-turns whatever is there into `throughput.md` and `throughput.png`):
+Sections (each writes `benchmarks/results/throughput_<section>.json`, with the machine,
+the commit and the date; `report` turns whatever is there into `throughput.md` and
+`throughput.png`, see `throughput_report.py`):
 
 - `grid`: rrr3jax's task, constrained and paper models (`simulate_batch`, default
   chunks), float64 and float32, batches 1 to 16384, one device: trace+lower and
   compile timed apart from the run; the run's median over repeats.
 - `compile`: trace+lower and XLA compile of each model at batch 1024 (float64),
   `COMPILE_REPEATS` times from cleared caches (`jax.clear_caches()`): the compile
-  target is judged on their median (one compile varies by a second from minute to
-  minute on this machine), each beside a cold compile of a fixed reference program
-  that is not rrr3jax, whose ratio compares runs on faster and slower days.
+  target is judged on their median (one compile can vary by a second from minute to
+  minute), each beside a cold compile of a fixed reference program that is not
+  rrr3jax, whose ratio compares runs on faster and slower machines.
 - `devices`: the same in a subprocess with two host devices
   (`--xla_force_host_platform_device_count=2`), `simulate_batch(mesh=batch_mesh())`
   splitting the batch over both, against one device of that process.
@@ -31,8 +33,8 @@ turns whatever is there into `throughput.md` and `throughput.png`):
 - `extras`: the batch in cache-sized chunks (`lax.map(..., batch_size=)`) against
   one vmap, and JAX's persistent compilation cache (see `bound.py`).
 
-Timings on a shared machine are noisy: every result records the load average
-before and after, and the CPU time per wall second of each run.
+Other processes on the machine disturb the timings: every result records the load
+average before and after, and the CPU time per wall second of each run.
 """
 
 from __future__ import annotations
@@ -321,7 +323,7 @@ def section_mujoco(quick: bool) -> dict:
 def section_numpy(quick: bool) -> dict:
     params, home = ours.robot("float64")
     home = np.asarray(home)
-    robot = baselines.reference_robot(common.canonical_path())
+    robot = baselines.reference_robot()
     theta_home = ours.joint_angles(home[None])[0]
     rows = []
     plans = [
@@ -372,7 +374,7 @@ def section_accuracy(quick: bool) -> dict:
     home = np.asarray(home)
     target = np.asarray(ours.set_points("task", "float64", 1))[-1]
     theta_home = ours.joint_angles(home[None])[0]
-    robot = baselines.reference_robot(common.canonical_path())
+    robot = baselines.reference_robot()
     times = np.arange(NUM_STEPS + 1) * DT
     results = {}
 
@@ -462,8 +464,8 @@ def _gradient_row(kind, mode, checkpoint, batch, quick):
         first += time.perf_counter() - start
         row[f"{name}_value"] = (value if batch == 1 else value[0]).tolist()
         calls[name] = lambda c=compiled: jax.block_until_ready(c(points))
-    # forward and gradient alternated: this machine's drift between two timed blocks
-    # once made a forward median 2x its usual and the ratio look met
+    # forward and gradient alternated: the machine's speed drifts, and a forward median
+    # timed in a block of its own can come out 2x its usual and make the ratio look met
     rounds = 1 if quick else int(min(15, max(3, 20.0 // first)))
     for name, timing in common.alternated(calls, rounds).items():
         row[f"{name}_s"], row[f"{name}_times_s"] = timing["median_s"], timing["times_s"]
@@ -636,6 +638,7 @@ def main(argv=None) -> int:
             load_average_before=before,
             load_average_after=load_average(),
             wall_s=time.perf_counter() - start,
+            **common.provenance(),
         )
         print(f"   wrote {common.write_json(f'throughput_{name}', payload)}", flush=True)
     if "report" in args.sections:

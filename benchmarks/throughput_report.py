@@ -1,5 +1,10 @@
 """`throughput.md` and `throughput.png` from `results/throughput_*.json`, with the targets.
 
+    python benchmarks/throughput.py --sections report   # or python benchmarks/throughput_report.py
+
+The page shows what the JSON files hold, nothing else: the run (command, commit, date,
+machine, load average), the targets with PASS/FAIL, and the tables and the figure.
+
 Targets (checked here, reported as PASS/FAIL, never asserted by tests):
 - the fast full formulation (`TaskModel`, float64) at 10x or more of MuJoCo's
   throughput (nthread = 2) at every batch of 1024 and up;
@@ -96,7 +101,7 @@ def _verdict(ok: bool | None) -> str:
 
 
 def _reference_note(row: dict) -> str:
-    """The machine's reference compile beside a model's (absent from older result files)."""
+    """The machine's reference compile beside a model's, where the section recorded it."""
     if "reference_s" not in row:
         return ""
     return (
@@ -175,7 +180,7 @@ def targets(grid, mujoco, gradients, devices, memory, compiles=None) -> list[str
     return lines
 
 
-def _plot(rows, path):
+def _plot(rows, path, cpus):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -195,7 +200,7 @@ def _plot(rows, path):
     secondary.set_ylabel("robot-seconds per wall second")
     axis.grid(True, which="both", alpha=0.3)
     axis.legend(fontsize=7, loc="lower right")
-    axis.set_title("Throughput on 2 CPU cores: closed-loop PD, 1 s, RK4")
+    axis.set_title(f"Throughput on {cpus} CPU cores: closed-loop PD, 1 s, RK4")
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)
@@ -206,27 +211,24 @@ def write() -> str:
     accuracy, gradients, memory, bound, extras, compiles = (
         _load(n) for n in ("accuracy", "gradients", "memory", "bound", "extras", "compile")
     )
-    lines = ["# Throughput on this machine", ""]
-    for name, payload in (
-        ("grid", grid),
-        ("compile", compiles),
-        ("devices", devices),
-        ("mujoco", mujoco),
-        ("numpy", numpy_),
-        ("accuracy", accuracy),
-        ("gradients", gradients),
-        ("memory", memory),
-        ("bound", bound),
-        ("extras", extras),
-    ):
-        if payload:
-            lines.append(
-                f"- `{name}`: `{payload['command']}`, load average "
-                f"{payload['load_average_before']} before, "
-                f"{payload['load_average_after']} after, {payload['wall_s']:.0f} s"
-                + (" (quick)" if payload.get("quick") else "")
-            )
-    lines += ["", "## Targets", ""] + targets(grid, mujoco, gradients, devices, memory, compiles)
+    sections = dict(
+        grid=grid,
+        compile=compiles,
+        devices=devices,
+        mujoco=mujoco,
+        numpy=numpy_,
+        accuracy=accuracy,
+        gradients=gradients,
+        memory=memory,
+        bound=bound,
+        extras=extras,
+    )
+    lines = ["# Throughput of rrr3jax against MuJoCo, NumPy and SciPy", ""]
+    lines += _run_lines({name: p for name, p in sections.items() if p})
+    checks = targets(grid, mujoco, gradients, devices, memory, compiles)
+    passed = sum(line.startswith("- PASS") for line in checks)
+    failed = sum(line.startswith("- FAIL") for line in checks)
+    lines += ["## Targets", "", f"{passed} passed, {failed} failed.", ""] + checks
     rows = _rows(grid, mujoco, numpy_)
     if rows:
         lines += [
@@ -239,7 +241,8 @@ def write() -> str:
         ]
         two = [r for r in (devices or {"rows": []})["rows"] if r["devices"] == 2]
         lines += _throughput_table(rows + two) + ["", "![throughput](throughput.png)", ""]
-        _plot(rows + two, RESULTS / "throughput.png")
+        cpus = next((p["machine"]["cpus"] for p in sections.values() if p), "?")
+        _plot(rows + two, RESULTS / "throughput.png", cpus)
     if grid:
         lines += [
             "## Compile time [s] (trace+lower + XLA compile)",
@@ -355,6 +358,60 @@ def write() -> str:
     path = RESULTS / "throughput.md"
     path.write_text("\n".join(lines) + "\n")
     return str(path)
+
+
+def _machine(machine: dict) -> str:
+    return (
+        f"{machine['processor']}, {machine['cpus']} CPUs ({machine['affinity']} usable), "
+        f"Python {machine['python']}, jax {machine['jax']}, MuJoCo {machine['mujoco']}, "
+        f"NumPy {machine['numpy']}, SciPy {machine['scipy']}"
+    )
+
+
+def _run_lines(sections: dict[str, dict]) -> list[str]:
+    """The run behind the page: command, commit, date and machine (once where every section
+    shares them, else per section), and the load average and wall time of each section."""
+    if not sections:
+        return ["No results in `benchmarks/results/throughput_*.json` yet.", ""]
+
+    def commit(p):
+        return p.get("commit") or "not recorded"
+
+    def date(p):
+        return p["date"][:10] if p.get("date") else "not recorded"
+
+    def machine(p):
+        return _machine(p["machine"])
+
+    def command(p):
+        return f"`{p['command']}`" + (" (quick)" if p.get("quick") else "")
+
+    fields = dict(command=command, commit=commit, date=date, machine=machine)
+    shared = {k: f(next(iter(sections.values()))) for k, f in fields.items()}
+    varying = [k for k, f in fields.items() if any(f(p) != shared[k] for p in sections.values())]
+    lines = ["## Run", ""]
+    lines += [f"- {k}: {v}" for k, v in shared.items() if k not in varying]
+    wall = sum(p["wall_s"] for p in sections.values())
+    loads = [
+        v
+        for p in sections.values()
+        for v in (p["load_average_before"][0], p["load_average_after"][0])
+    ]
+    lines += [
+        f"- {len(sections)} sections, {wall / 60:.0f} min; 1-minute load average "
+        f"{min(loads):.2f} to {max(loads):.2f}",
+        "",
+        "| section | " + "".join(f"{k} | " for k in varying) + "wall [s] | load average before "
+        "| after |",
+        "|---|" + "---|" * len(varying) + "---:|---|---|",
+    ]
+    for name, p in sections.items():
+        cells = "".join(f"{fields[k](p)} | " for k in varying)
+        lines.append(
+            f"| `{name}` | {cells}{p['wall_s']:.0f} | {p['load_average_before']} "
+            f"| {p['load_average_after']} |"
+        )
+    return lines + [""]
 
 
 def _bound_lines(bound, grid) -> list[str]:

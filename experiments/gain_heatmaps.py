@@ -30,29 +30,21 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from rrr3jax import robots  # noqa: E402
 from rrr3jax.batches import grid  # noqa: E402
-from rrr3jax.config import load_config  # noqa: E402
 from rrr3jax.dynamics.base import STATUS_NAMES  # noqa: E402
 from rrr3jax.kinematics import inverse_kinematics  # noqa: E402
 from rrr3jax.problem import build_problem  # noqa: E402
 from rrr3jax.sweep import sweep  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
 STEP = 0.005  # [rad], the paper's joint step
-
-
-def canonical() -> Path:
-    for root in (REPO.parent, REPO):
-        if (path := root / "shared" / "configs" / "canonical-1.toml").exists():
-            return path
-    raise FileNotFoundError("shared/configs/canonical-1.toml not found")
 
 
 def problem_for(model: str, controller: str, duration: float, dt: float):
     """canonical-1 stepping every joint by `STEP` under `controller`."""
     import dataclasses
 
-    config = load_config(canonical(), dtype=jnp.float64)
+    config = robots.load("canonical-1", dtype=jnp.float64)
     if model == "paper":
         model_config = dataclasses.replace(
             config.model, kind="paper", formulation=None, reading="eq31",

@@ -35,18 +35,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rrr3jax.config import load_config  # noqa: E402
+from rrr3jax import robots  # noqa: E402
 from rrr3jax.kinematics import dexterity, inverse_kinematics  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
 WELL_CONDITIONED = 0.2
-
-
-def canonical() -> Path:
-    for root in (REPO.parent, REPO):
-        if (path := root / "shared" / "configs" / "canonical-1.toml").exists():
-            return path
-    raise FileNotFoundError("shared/configs/canonical-1.toml not found")
 
 
 def geometries(nominal, proximal, distal, scales):
@@ -100,7 +92,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     begin = time.perf_counter()
-    nominal = load_config(canonical(), dtype=jnp.float64).params.geometry
+    nominal = robots.load("canonical-1", dtype=jnp.float64).params.geometry
     lengths = np.linspace(*args.range, args.lengths)
     scales = np.asarray(args.scales)
     batch = geometries(nominal, lengths, lengths, scales)

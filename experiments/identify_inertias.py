@@ -45,7 +45,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rrr3jax.config import load_config  # noqa: E402
+from rrr3jax import robots  # noqa: E402
 from rrr3jax.dynamics.constrained import ConstrainedModel  # noqa: E402
 from rrr3jax.identify import Noise, add_noise, identify, relative_errors  # noqa: E402
 from rrr3jax.identify.data import smoothing_penalties  # noqa: E402
@@ -53,7 +53,6 @@ from rrr3jax.identify.excitation import excitation_data, multisine_pose  # noqa:
 from rrr3jax.identify.report import write_report  # noqa: E402
 from rrr3jax.identify.study import noise_study  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
 TRUE_INERTIA = dict(
     rotor=[0.1, 0.11, 0.09],
     proximal_mass=[0.2, 0.25, 0.18],
@@ -72,13 +71,6 @@ DURATION, DT = 1.0, 1e-3  # [s]
 TORQUE_NOISE = Noise(tau=0.02)  # [N m]
 NOISE = Noise(theta=2e-5, tau=0.02)  # [rad, N m]: a 16-bit encoder and current sensing
 STUDY_COUNT, STUDY_OUTPUT_ERROR = 12, 2
-
-
-def canonical() -> Path:
-    for root in (REPO.parent, REPO):
-        if (path := root / "shared" / "configs" / "canonical-1.toml").exists():
-            return path
-    raise FileNotFoundError("shared/configs/canonical-1.toml not found")
 
 
 def true_robot(prior):
@@ -206,7 +198,7 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     timings = {}
 
-    prior = load_config(canonical(), dtype=jnp.float64)
+    prior = robots.load("canonical-1", dtype=jnp.float64)
     truth = true_robot(prior)
     reference = multisine_pose(
         truth, prior.initial_pose, AMPLITUDE, BASE_FREQUENCY, HARMONICS, dtype=jnp.float64

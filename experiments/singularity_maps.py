@@ -30,24 +30,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rrr3jax.config import load_config  # noqa: E402
+from rrr3jax import robots  # noqa: E402
 from rrr3jax.kinematics import dexterity, inverse_kinematics, singularity_measures  # noqa: E402
 from rrr3jax.workspace import workspace_map  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
 MEASURES = (
     ("type_i_margin", "type I margin"),
     ("type_ii_margin", "type II margin"),
     ("dexterity", "dexterity"),
 )
 NEAR = 0.1  # a margin below this counts as near a singularity
-
-
-def canonical() -> Path:
-    for root in (REPO.parent, REPO):
-        if (path := root / "shared" / "configs" / "canonical-1.toml").exists():
-            return path
-    raise FileNotFoundError("shared/configs/canonical-1.toml not found")
 
 
 @jax.jit
@@ -80,7 +72,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     begin = time.perf_counter()
-    config = load_config(canonical(), dtype=jnp.float64)
+    config = robots.load("canonical-1", dtype=jnp.float64)
     geometry, home = config.params.geometry, np.asarray(config.initial_pose)
     maps = {}
     for phi in args.phi:

@@ -40,7 +40,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rrr3jax.config import config_from_dict, config_to_dict, load_config  # noqa: E402
+from rrr3jax import robots  # noqa: E402
+from rrr3jax.config import config_from_dict, config_to_dict  # noqa: E402
 from rrr3jax.controllers import CircleTrajectory  # noqa: E402
 from rrr3jax.kinematics import inverse_kinematics  # noqa: E402
 from rrr3jax.losses import Loss, reference_angles  # noqa: E402
@@ -50,7 +51,6 @@ from rrr3jax.problem import build_problem  # noqa: E402
 from rrr3jax.scenarios import make_scenarios  # noqa: E402
 from rrr3jax.tune import evaluate, tune  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
 HOME = np.array([0.75, 0.4330127, 0.0])
 STEP_OFFSET = np.array([0.03, 0.02, 0.05])  # [m, m, rad]
 CIRCLE = dict(center=(0.75, 0.4330127), radius=0.05, period=1.0)
@@ -65,17 +65,10 @@ LOSSES = {
 }
 
 
-def canonical() -> Path:
-    for root in (REPO.parent, REPO):
-        if (path := root / "shared" / "configs" / "canonical-1.toml").exists():
-            return path
-    raise FileNotFoundError("shared/configs/canonical-1.toml not found")
-
-
 def full_problem(initial_pose):
     """canonical-1, constrained full model, PD + gravity compensation (sampled: held over
     each step, as on a real controller), at rest at `initial_pose`."""
-    data = config_to_dict(load_config(canonical()))
+    data = config_to_dict(robots.load("canonical-1"))
     data["model"] = {"kind": "full", "formulation": "constrained"}
     data["initial"] = {"pose": list(initial_pose), "velocity": [0.0, 0.0, 0.0]}
     data["controller"] = dict(
@@ -116,7 +109,7 @@ def main(argv=None) -> int:
         print(f"{name}: Adam on per-joint Kp, Kd over {len(MASSES)} platform masses")
         result = tune(
             problem, LOSSES[name], scenarios=scenarios, optimizer="adam", iterations=ITERATIONS,
-            learning_rate=0.1,
+            learning_rate=0.1, log=print,
         )  # fmt: skip
         results[name] = result
         runs = {}

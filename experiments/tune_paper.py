@@ -44,7 +44,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rrr3jax.config import config_from_dict, config_to_dict, load_config  # noqa: E402
+from rrr3jax import robots  # noqa: E402
+from rrr3jax.config import config_from_dict, config_to_dict  # noqa: E402
 from rrr3jax.controllers import Gains  # noqa: E402
 from rrr3jax.losses import Loss  # noqa: E402
 from rrr3jax.metrics import response_metrics  # noqa: E402
@@ -52,23 +53,15 @@ from rrr3jax.plotting import save_loss_histories  # noqa: E402
 from rrr3jax.problem import build_problem  # noqa: E402
 from rrr3jax.tune import evaluate, tune  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
 STEP = 0.005  # [rad] the paper's joint step
 SETTLING = 0.4  # [s] the paper's settling time
 PRINTED = (0.01, 0.1)  # Appendix C: Kp [N m / rad], Kd [N m s / rad]
 DURATION = 0.8  # [s]
 
 
-def canonical() -> Path:
-    for root in (REPO.parent, REPO):
-        if (path := root / "shared" / "configs" / "canonical-1.toml").exists():
-            return path
-    raise FileNotFoundError("shared/configs/canonical-1.toml not found")
-
-
 def paper_problem(controller: str, kp: float, kd: float, dt: float, save_every: int):
     """canonical-1 in the paper's model (eq. 31) stepping every joint by `STEP`."""
-    data = config_to_dict(load_config(canonical()))
+    data = config_to_dict(robots.load("canonical-1"))
     data["model"] = {"kind": "paper", "reading": "eq31"}
     data["controller"] = dict(kind=controller, kp=kp, kd=kd, target_joints=[STEP] * 3)
     data["simulation"] = dict(duration=DURATION, dt=dt, save_every=save_every, integrator="rk4")
@@ -120,10 +113,14 @@ def main(argv=None) -> int:
     loss_pd = Loss(**shape, torque_limit=100.0, limit=100.0, settling_target=SETTLING)
 
     print("tuning PD + gravity compensation from the printed gains")
-    tuned_gc = tune(compensated, loss_gc, optimizer="lbfgs", iterations=100, tie_joints=True)
+    tuned_gc = tune(
+        compensated, loss_gc, optimizer="lbfgs", iterations=100, tie_joints=True, log=print
+    )
     print("tuning the plain PD (large Kp) from Kp = 1e3, Kd = 1e2")
     plain_start = dataclasses.replace(plain, gains=Gains(jnp.full(3, 1e3), jnp.full(3, 1e2)))
-    tuned_pd = tune(plain_start, loss_pd, optimizer="lbfgs", iterations=100, tie_joints=True)
+    tuned_pd = tune(
+        plain_start, loss_pd, optimizer="lbfgs", iterations=100, tie_joints=True, log=print
+    )
 
     printed = Gains(jnp.full(3, PRINTED[0]), jnp.full(3, PRINTED[1]))
     cases = {

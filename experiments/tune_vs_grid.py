@@ -108,7 +108,9 @@ def main(argv=None) -> int:
         for label, (kp0, kd0) in starts.items():
             begin = dataclasses.replace(problem, gains=Gains(jnp.full(3, kp0), jnp.full(3, kd0)))
             print(f"{name} loss, L-BFGS from {label}")
-            runs[label] = tune(begin, loss, optimizer="lbfgs", iterations=150, tie_joints=True)
+            runs[label] = tune(
+                begin, loss, optimizer="lbfgs", iterations=150, tie_joints=True, log=print
+            )
         panels[name] = (values, best_gains, runs)
         ref_name, (kp_ref, kd_ref) = references[name]
         for label, result in runs.items():

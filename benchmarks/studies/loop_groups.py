@@ -1,6 +1,6 @@
 """Steps in groups of up to 4 per innermost loop, against groups of 8 and one loop.
 
-    python benchmarks/loop_groups.py    # writes results/loop_groups.json (about 8 min)
+    python benchmarks/studies/loop_groups.py    # studies/results/loop_groups.json (8 min)
 
 XLA's CPU runtime runs a loop body's kernels one after another only if none touches
 a buffer over 512 bytes; otherwise it dispatches them to its thread pool. A rollout's
@@ -8,7 +8,7 @@ reverse-mode gradient stores RK4's 4 stage inputs per step (4 x 3 floats a leaf 
 task model), so without grouping the backward loop reads from buffers over that size,
 and groups of 8 steps (768 bytes) are over it too. (A model without `stage_loop`, the
 paper model, keeps groups of 8: `rrr3jax.simulate.INLINED_STEPS_PER_LOOP`.)
-`rrr3jax.simulate.STEPS_PER_LOOP` is set to 4 (as shipped), 8 (before) or 1 (no
+`rrr3jax.simulate.STEPS_PER_LOOP` is set to 4 (as shipped), 8 or 1 (no
 grouping) before each program is traced, in this one process. Per case, the forward
 pass and the gradient of `ours.make_loss` (13 leaves, 1 s, batch 1) under each setting,
 the calls alternated: median and fastest wall time, median CPU time (both cores count),
@@ -19,8 +19,11 @@ to show that grouping costs nothing there.
 
 from __future__ import annotations
 
+import argparse
 import importlib
+import sys
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -28,9 +31,21 @@ import numpy as np
 
 jax.config.update("jax_enable_x64", True)
 
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))  # the suite's modules: common, ours, hlo
+RESULTS = HERE / "results"
+
 import gradient_hlo  # noqa: E402
 import ours  # noqa: E402
-from common import NUM_STEPS, alternated, load_average, machine, throughput, write_json  # noqa: E402
+from common import (  # noqa: E402
+    NUM_STEPS,
+    alternated,
+    load_average,
+    machine,
+    provenance,
+    throughput,
+    write_json,
+)
 
 simulate = importlib.import_module("rrr3jax.simulate")  # the module: the package's `simulate` is
 # the jitted function of that name
@@ -130,7 +145,12 @@ def forward_batch_case() -> dict:
 
 def main() -> None:
     start = time.perf_counter()
-    results = dict(command="python benchmarks/loop_groups.py", machine=machine(), gradients=[])
+    results = dict(
+        command="python benchmarks/studies/loop_groups.py",
+        machine=machine(),
+        **provenance(),
+        gradients=[],
+    )
     for kind, checkpoint in CASES:
         row = gradient_case(kind, checkpoint)
         ratios = "; ".join(
@@ -149,8 +169,11 @@ def main() -> None:
     results["forward_batch"] = forward_batch_case()
     print({s: f"{r['robot_steps_per_s']:.3g}" for s, r in results["forward_batch"]["rows"].items()})
     results["wall_s"] = time.perf_counter() - start
-    print(write_json("loop_groups", results))
+    print(write_json("loop_groups", results, RESULTS))
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    ).parse_args()
     main()

@@ -1,6 +1,6 @@
 """Why the gradient costs more than 4x the forward pass: XLA's optimized HLO of both.
 
-    python benchmarks/gradient_hlo.py    # writes results/gradient_hlo.json
+    python benchmarks/studies/gradient_hlo.py    # writes studies/results/gradient_hlo.json
 
 For the 13-leaf loss of `ours.make_loss("task", 1000)` at batch 1 and 64 (per-robot
 gradients, vmapped), forward and `jax.grad` with and without `checkpoint=True`:
@@ -13,17 +13,23 @@ at batch 64 by the arithmetic.
 
 from __future__ import annotations
 
+import argparse
 import re
+import sys
 from pathlib import Path
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
 
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))  # the suite's modules: common, ours, hlo
+RESULTS = HERE / "results"
+
 import hlo  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import ours  # noqa: E402
-from common import load_average, write_json  # noqa: E402
+from common import load_average, provenance, write_json  # noqa: E402
 
 
 def loop_profile(text: str, batch: int) -> list[dict]:
@@ -59,11 +65,12 @@ def main() -> None:
                 loops = loop_profile(text, batch)
                 results.append(dict(batch=batch, checkpoint=checkpoint, program=name, loops=loops))
                 print(batch, checkpoint, name, loops, flush=True)
-    write_json(
-        "gradient_hlo",
-        dict(rows=results, load_average=load_average(), script=Path(__file__).name),
-    )
+    payload = dict(rows=results, load_average=load_average(), script=Path(__file__).name)
+    print(write_json("gradient_hlo", payload | provenance(), RESULTS))
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    ).parse_args()
     main()

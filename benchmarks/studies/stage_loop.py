@@ -1,12 +1,12 @@
 """RK4's stages in a loop (`stage_loop=True`) against the same stages inlined.
 
-    python benchmarks/stage_loop.py    # writes results/stage_loop.json (about 6 min)
+    python benchmarks/studies/stage_loop.py    # studies/results/stage_loop.json (6 min)
 
 rrr3jax's `rk4` runs its stages through `rrr3jax.integrators.chained_stages`. With
 the model's `stage_loop` (True for the task and constrained models, False for the
 paper model) the four stages are one loop, each under `jax.checkpoint`, and the
-program holds one copy of the rate function; without, the four calls are inlined (the
-RK4 rrr3jax had before). For each model, at float64, this script compares the two:
+program holds one copy of the rate function; without, the four calls are inlined.
+For each model, at float64, this script compares the two:
 - `forward`: `simulate_batch` at B = 1024: the cold trace+lower+compile time, the
   variants alternated from cleared caches (`COMPILES` times), the run time with the
   calls alternated, and the largest difference of the final states (rounding level
@@ -18,9 +18,12 @@ RK4 rrr3jax had before). For each model, at float64, this script compares the tw
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -28,8 +31,12 @@ import numpy as np
 
 jax.config.update("jax_enable_x64", True)
 
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))  # the suite's modules: common, ours, hlo
+RESULTS = HERE / "results"
+
 import ours  # noqa: E402
-from common import NUM_STEPS, alternated, load_average, machine, write_json  # noqa: E402
+from common import NUM_STEPS, alternated, load_average, machine, provenance, write_json  # noqa: E402
 
 BATCH = 1024
 COMPILES = 3
@@ -144,9 +151,12 @@ def gradient(kind: str, checkpoint: bool) -> dict:
 def main() -> None:
     rows = [forward(kind) for kind in ours.KINDS]
     rows += [gradient(kind, c) for kind in ("task", "constrained") for c in (True, False)]
-    path = write_json("stage_loop", dict(machine=machine(), rows=rows))
+    path = write_json("stage_loop", dict(machine=machine(), **provenance(), rows=rows), RESULTS)
     print(f"wrote {path}")
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    ).parse_args()
     main()

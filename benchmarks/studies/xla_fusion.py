@@ -1,6 +1,7 @@
 """What XLA's CPU fusion costs the gradient, and why rrr3jax does not switch on XLA's remedy.
 
-    python benchmarks/xla_fusion.py    # writes results/xla_fusion.json and .md (about 3 min)
+    python benchmarks/studies/xla_fusion.py    # studies/results/xla_fusion.{json,md} (6 min)
+    python benchmarks/studies/xla_fusion.py --report    # rewrite the .md from the .json only
 
 XLA's CPU fusion pass copies every cheap producer (multiply, add, select...) into
 each fused kernel that reads it, since a kernel has one output. In the backward
@@ -35,6 +36,9 @@ import tempfile
 import time
 from pathlib import Path
 
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))  # the suite's modules: common, ours, hlo
+RESULTS = HERE / "results"
 MULTI_OUTPUT_FUSION = "--xla_backend_extra_options=xla_cpu_use_multi_output_fusion"
 SETTINGS = {"default": "", "multi-output fusion": MULTI_OUTPUT_FUSION}
 GRADIENT_BATCHES = (1, 64)
@@ -136,7 +140,7 @@ def _child(section: str, flags: str, extra_env: dict | None = None) -> dict:
         env=env,
         capture_output=True,
         text=True,
-        cwd=Path(__file__).parent,
+        cwd=HERE,
     )
     if out.returncode != 0:
         raise RuntimeError(f"{section} worker failed ({out.returncode}): {out.stderr[-2000:]}")
@@ -155,7 +159,7 @@ def _abort(flags: str) -> dict:
 
 
 def main() -> None:
-    from common import load_average, write_json
+    from common import load_average, provenance, write_json
 
     start, before = time.perf_counter(), load_average()
     results = {}
@@ -176,9 +180,10 @@ def main() -> None:
         load_average_after=load_average(),
         wall_s=time.perf_counter() - start,
         script=Path(__file__).name,
+        **provenance(),
     )
-    write_json("xla_fusion", payload)
-    (Path(__file__).parent / "results" / "xla_fusion.md").write_text(report(payload))
+    write_json("xla_fusion", payload, RESULTS)
+    (RESULTS / "xla_fusion.md").write_text(report(payload))
 
 
 def report(payload: dict) -> str:
@@ -187,8 +192,10 @@ def report(payload: dict) -> str:
     lines = [
         "# XLA's CPU fusion and the gradient",
         "",
-        f"`python benchmarks/{payload['script']}`, {payload['wall_s']:.0f} s, load average "
-        f"{payload['load_average_before']} before, {payload['load_average_after']} after.",
+        f"`python benchmarks/studies/{payload['script']}`, {payload['wall_s']:.0f} s, load "
+        f"average {payload['load_average_before']} before, {payload['load_average_after']} "
+        "after"
+        + (f", commit {payload['commit']}, {payload['date']}." if payload.get("commit") else "."),
         'Loss: `ours.make_loss("task", 1000, checkpoint=True)` (13 leaves, 1 s, RK4 at 1 ms).',
         "",
         "## Gradient against forward",
@@ -254,5 +261,13 @@ if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "--worker":
         workers = dict(gradient=worker_gradient, forward=worker_forward, unfused=worker_unfused)
         print(json.dumps(workers[sys.argv[2]]()))
+    elif sys.argv[1:] == ["--report"]:
+        (RESULTS / "xla_fusion.md").write_text(
+            report(json.loads((RESULTS / "xla_fusion.json").read_text()))
+        )
+    elif sys.argv[1:] in (["-h"], ["--help"]):
+        print(__doc__)
+    elif len(sys.argv) > 1:
+        sys.exit(f"unknown arguments {sys.argv[1:]}: see --help")
     else:
         main()
