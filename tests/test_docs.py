@@ -1,13 +1,13 @@
 """The documentation's code runs, and its generated pages cover what they describe.
 
-Every fenced block of `docs/` is one of: `python` (exec'd, in order, in one namespace per
-page), `bash`/`sh`/`console` (each command run; in `console` blocks, the lines after `$ `),
-or `toml`/`text`/`mermaid` (shown, not run). A page's blocks run in one temporary working
-folder, so a later block reads what an earlier one wrote. A command is run if it starts
-with `rrr3jax` (through `rrr3jax.cli.main`, in process, and must exit 0); the only
-commands not run are installs, the test suite and the docs build (`ALLOWED_UNRUN`). A
-block preceded by `<!-- docs-test: skip (reason) -->` is not run; the skipped blocks are
-exactly `EXPECTED_SKIPS`. So a new block that cannot run fails here.
+Every fenced block of `docs/` and of the README is one of: `python` (exec'd, in order, in
+one namespace per page), `bash`/`sh`/`console` (each command run; in `console` blocks, the
+lines after `$ `), or `toml`/`text`/`mermaid` (shown, not run). A page's blocks run in one
+temporary working folder, so a later block reads what an earlier one wrote. A command is
+run if it starts with `rrr3jax` (through `rrr3jax.cli.main`, in process, and must exit 0);
+the only commands not run are installs, the test suite and the docs build
+(`ALLOWED_UNRUN`). A block preceded by `<!-- docs-test: skip (reason) -->` is not run; the
+skipped blocks are exactly `EXPECTED_SKIPS`. So a new block that cannot run fails here.
 
 The generated parts (`docs/hooks.py`) are checked against the schema, the parser and the
 status codes they are generated from.
@@ -25,11 +25,13 @@ import pytest
 
 from rrr3jax import cli
 
-DOCS = Path(__file__).resolve().parents[1] / "docs"
+REPO = Path(__file__).resolve().parents[1]
+DOCS = REPO / "docs"
 RUN_LANGUAGES = {"python", "bash", "sh", "console"}
 SHOWN_LANGUAGES = {"toml", "text", "mermaid"}
 ALLOWED_UNRUN = (("pip", "install"), ("python", "-m", "pytest"), ("mkdocs",))
 EXPECTED_SKIPS = {
+    ("README.md", "pip install . && rrr3jax reproduce-paper --out paper-results"),
     ("getting-started.md", "pip install . && rrr3jax reproduce-paper --out paper-results"),
     ("tutorials/reproduce-paper.md", "rrr3jax reproduce-paper --out paper-results"),
 }
@@ -38,7 +40,7 @@ SKIP = re.compile(r"^\s*<!--\s*docs-test:\s*skip\s*\((?P<reason>[^)]*)\)\s*-->\s
 
 
 class Block(NamedTuple):
-    page: str  # relative to docs/
+    page: str  # relative to docs/ (README.md: the repository's)
     line: int  # of the opening fence, 1-based
     language: str
     code: str
@@ -67,7 +69,7 @@ def page_blocks(path: Path) -> list[Block]:
             j += 1
         assert j < len(lines), f"{path.name}:{i + 1}: a code block is not closed"
         language = opening["info"].split()[0] if opening["info"] else ""
-        page = path.relative_to(DOCS).as_posix()
+        page = path.relative_to(DOCS if path.is_relative_to(DOCS) else REPO).as_posix()
         blocks.append(
             Block(page, i + 1, language, "\n".join(body) + "\n", skip and skip["reason"].strip())
         )
@@ -103,7 +105,8 @@ def is_allowed_unrun(words: list[str]) -> bool:
     return any(tuple(words[: len(prefix)]) == prefix for prefix in ALLOWED_UNRUN)
 
 
-ALL_BLOCKS = [block for page in sorted(DOCS.rglob("*.md")) for block in page_blocks(page)]
+PAGES = [REPO / "README.md", *sorted(DOCS.rglob("*.md"))]
+ALL_BLOCKS = [block for page in PAGES for block in page_blocks(page)]
 RUN_PAGES = sorted(
     {b.page for b in ALL_BLOCKS if b.language in RUN_LANGUAGES and b.skip_reason is None}
 )
