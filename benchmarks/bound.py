@@ -6,13 +6,13 @@
   glibc's scalar `sin`/`cos`/`atan2` per element (seen with `perf`), so these
   set a floor under any step that needs them.
 - `step_costs`: XLA's `cost_analysis()` (flops, transcendentals, bytes) of one
-  step of one robot, for the replica of rollout's step (`steps.py`, checked
-  against rollout) and for the prototype, and of its parts (vector field,
-  project, status).
+  step of one robot, `rrr3jax.simulation.step`, of its parts (`PARTS`) and of
+  the model's and controller's functions it calls.
 - `hlo_counts`: per robot and step, the transcendental and divide elements and
   the kernels (fusions and unfused ops: separate loops) of the optimized HLO of
   the batch-1024 rollout's loop body.
-- `parts`: the step with and without its checks (`steps.PARTS`), timed at batch 1024.
+- `parts`: `PARTS`, each scanned over the rollout's steps and vmapped over batch 1024,
+  timed; `replica_check` compares the scan of `step` with `rollout`'s final state.
 - `prototypes`: measured effect of candidate optimizations, each against its
   baseline in the same process: `ConstrainedModel(projection_iterations=1, 3)`,
   and rollout with every `dot_general` rewritten as multiply-and-sum (`rewrite.py`).
@@ -20,7 +20,7 @@
 
 from __future__ import annotations
 
-import functools
+import dataclasses
 import time
 
 import hlo
@@ -28,12 +28,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import ours
-import steps
-from common import DT, NUM_STEPS, cpu_seconds, load_average, measure
+from common import NUM_STEPS, cpu_seconds, load_average, measure
 from rewrite import without_dots
 
-from rrr3jax.controllers import PD
+from rrr3jax import integrators
+from rrr3jax.dynamics.base import OK, Model
 from rrr3jax.dynamics.constrained import ConstrainedModel
+from rrr3jax.simulation import Simulation, State, batch_axes, init, rollout, step
 
 ELEMENTS = 4096
 PART_BATCH = 1024
@@ -79,35 +80,91 @@ def transcendental_costs(quick: bool) -> dict:
     return dict(elements=ELEMENTS, evaluations=iterations * ELEMENTS, costs=result)
 
 
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Unsettled:
+    """`model` whose `settle` leaves the state as it is, status OK: `step` without the
+    projection and the status check (its finiteness check and freeze stay)."""
+
+    model: Model
+
+    @property
+    def stage_loop(self) -> bool:
+        return self.model.stage_loop
+
+    def initial_state(self, params, pose, pose_rate):
+        return self.model.initial_state(params, pose, pose_rate)
+
+    def status(self, params, state):
+        return self.model.status(params, state)
+
+    def observe(self, params, state):
+        return self.model.observe(params, state)
+
+    def controlled_rates(self, params, state, torque):
+        return self.model.controlled_rates(params, state, torque)
+
+    def settle(self, params, state):
+        return state, jnp.asarray(OK, jnp.int32)
+
+
+def _unchecked_step(sim: Simulation, state: State) -> State:
+    return step(sim.replace(model=Unsettled(sim.model)), state)
+
+
+def _field_step(sim: Simulation, state: State) -> State:
+    """One integrator step of the closed-loop rate alone: no work integral, no checks."""
+    model, params, limit = sim.model, sim.params, sim.actuation.torque_limit
+    dt = jnp.asarray(sim.dt, state.work.dtype)
+
+    @jax.jit  # as in `step`: traced once for all the integrator's stages
+    def rate(time, phase):
+        def torque(observation):
+            tau = sim.controller.torque(sim.gains, params, observation, sim.reference, time)
+            return jnp.clip(tau, -limit, limit)
+
+        return model.controlled_rates(params, phase, torque)[0]
+
+    stepper = integrators.get(sim.integrator)
+    phase = stepper(rate, state.phase, state.index * dt, dt, stage_loop=model.stage_loop)
+    return state._replace(phase=phase, index=state.index + 1)
+
+
+PARTS = {"full": step, "no_checks": _unchecked_step, "field": _field_step}
+"""Parts of a step, `part(sim, state) -> State`: `rrr3jax.simulation.step`; the same
+without the model's `settle` (`Unsettled`); the integrator's step of the closed-loop
+rate alone."""
+
+
+def final_state(sim: Simulation, part: str = "full"):
+    """The model state after `sim.num_steps` steps of a part from `init(sim)` (vmap it)."""
+    advance = PARTS[part]
+    state, _ = jax.lax.scan(lambda s, _: (advance(sim, s), None), init(sim), length=sim.num_steps)
+    return state.phase
+
+
 def _one_robot_step(kind, dtype_name):
-    args = ours.batched_arguments(kind, dtype_name, 1)
-    model, controller, params, gains, reference, pose, rate, actuation, dt = args
-    one = lambda tree: jax.tree_util.tree_map(lambda x: x[0], tree)  # noqa: E731
-    params, gains, reference, pose, rate, actuation = map(
-        one, (params, gains, reference, pose, rate, actuation)
-    )
+    """`(parts, state, extras)`: each part as `fn(state)` for the scenario's robot, its
+    state at t = 0, and the model's and controller's functions a step calls."""
+    sim = ours.simulation(kind, dtype_name)
+    model, params = sim.model, sim.params
     dtype = params.gravity.dtype
-    carry = steps.initial_carry(model, params, pose, rate)
-    parts = {
-        p: steps.step_function(
-            model, controller, params, gains, reference, actuation, jnp.asarray(dt, dtype), p
-        )
-        for p in steps.PARTS
-    }
-    state = carry[0][0]
+    parts = {p: (lambda state, part=part: part(sim, state)) for p, part in PARTS.items()}
+    state = init(sim)
+    phase = state.phase
     extras = dict(
-        vector_field=(lambda s: model.vector_field(params, s, jnp.zeros(3, dtype)), state),
+        vector_field=(lambda s: model.vector_field(params, s, jnp.zeros(3, dtype)), phase),
         controller=(
-            lambda s: controller.torque(
-                gains, params, model.observe(params, s), reference, jnp.zeros((), dtype)
+            lambda s: sim.controller.torque(
+                sim.gains, params, model.observe(params, s), sim.reference, jnp.zeros((), dtype)
             ),
-            state,
+            phase,
         ),
-        project=(lambda s: model.project(params, s), state),
-        status=(lambda s: model.status(params, s), state),
-        diagnostics=(lambda s: model.diagnostics(params, s), state),
+        project=(lambda s: model.project(params, s), phase),
+        status=(lambda s: model.status(params, s), phase),
+        diagnostics=(lambda s: model.diagnostics(params, s), phase),
     )
-    return parts, carry, extras
+    return parts, state, extras
 
 
 def _cost(fn, *args) -> dict:
@@ -119,9 +176,8 @@ def _cost(fn, *args) -> dict:
 def step_costs() -> dict:
     out = {}
     for kind in ("task", "constrained", "paper"):
-        parts, carry, extras = _one_robot_step(kind, "float64")
-        index = jnp.asarray(0)
-        out[kind] = {f"step_{p}": _cost(fn, carry, index) for p, fn in parts.items()}
+        parts, state, extras = _one_robot_step(kind, "float64")
+        out[kind] = {f"step_{p}": _cost(fn, state) for p, fn in parts.items()}
         out[kind] |= {name: _cost(fn, arg) for name, (fn, arg) in extras.items()}
     return out
 
@@ -130,8 +186,8 @@ def hlo_counts(quick: bool) -> dict:
     out = {}
     for dtype in ("float64",) if quick else ("float64", "float32"):
         for kind in ours.KINDS:
-            args = ours.batched_arguments(kind, dtype, PART_BATCH)
-            compiled, _ = ours.compile_rollout(kind, args, 10)
+            sim, values = ours.batched(kind, dtype, PART_BATCH, num_steps=10)
+            compiled, _ = ours.compile_rollout(sim, values)
             text = compiled.as_text()
             counts = hlo.loop_body_counts(text)
             out[f"{kind}.{dtype}"] = dict(
@@ -144,10 +200,20 @@ def hlo_counts(quick: bool) -> dict:
     return out
 
 
-def _time_batched(fn, args, repeats) -> dict:
-    compiled = jax.jit(fn).lower(*args).compile()
-    jax.block_until_ready(compiled(*args))
-    timing = measure(lambda: jax.block_until_ready(compiled(*args)), repeats, warmup=0)
+def _robots(kind: str, batch: int = PART_BATCH, model=None) -> tuple[Simulation, Simulation]:
+    """`(sims, axes)`: the scenario's batch as one `Simulation` whose set points carry a
+    leading axis, and its `in_axes` for `jax.vmap` (`batch_axes`)."""
+    sim, values = ours.batched(kind, "float64", batch)
+    sim = sim if model is None else sim.replace(model=model)
+    return ours.stacked(sim, values), batch_axes(sim, values)
+
+
+def _time_batched(fn, robots, repeats) -> dict:
+    """`fn(sim)` vmapped over `robots` (see `_robots`), compiled, then timed."""
+    sims, axes = robots
+    compiled = jax.jit(jax.vmap(fn, in_axes=(axes,))).lower(sims).compile()
+    jax.block_until_ready(compiled(sims))
+    timing = measure(lambda: jax.block_until_ready(compiled(sims)), repeats, warmup=0)
     timing["cpu_us_per_robot_step"] = (
         timing["cpu_per_wall"] * timing["median_s"] * 1e6 / (PART_BATCH * NUM_STEPS)
     )
@@ -156,84 +222,44 @@ def _time_batched(fn, args, repeats) -> dict:
     return timing
 
 
-def _final_state_fn(model, part="full"):
-    def run(params, gains, reference, pose, rate, actuation):
-        return steps.final_state(
-            model,
-            PD(),
-            params,
-            gains,
-            reference,
-            pose,
-            rate,
-            actuation,
-            DT,
-            num_steps=NUM_STEPS,
-            part=part,
-        )
-
-    return jax.vmap(run)
+def _rollout_final(sim: Simulation):
+    return rollout(sim).final_state
 
 
 def parts_and_prototypes(quick: bool) -> dict:
     repeats = 1 if quick else 3
     results = {}
     for kind in ("task", "constrained"):
-        args = ours.batched_arguments(kind, "float64", PART_BATCH)[2:8]
-        model = ours.model_of(kind, "float64")
-        for part in steps.PARTS:
-            results[f"{kind}.{part}"] = _time_batched(_final_state_fn(model, part), args, repeats)
+        robots = _robots(kind)
+        for part in PARTS:
+            key = f"{kind}.{part}"
+            results[key] = _time_batched(lambda sim, p=part: final_state(sim, p), robots, repeats)
             print(
-                f"   part {kind}.{part}: {results[f'{kind}.{part}']['cpu_us_per_robot_step']:.3g}"
-                " cpu-us/robot-step",
+                f"   part {key}: {results[key]['cpu_us_per_robot_step']:.3g} cpu-us/robot-step",
                 flush=True,
             )
-    args = ours.batched_arguments("task", "float64", PART_BATCH)[2:8]
     for iterations in (1, 3):
-        model = ConstrainedModel(projection_iterations=iterations)
-        cargs = ours.batched_arguments("constrained", "float64", PART_BATCH)[2:8]
+        robots = _robots("constrained", model=ConstrainedModel(projection_iterations=iterations))
         results[f"constrained.projection_iterations={iterations}"] = _time_batched(
-            _final_state_fn(model), cargs, repeats
+            final_state, robots, repeats
         )
-    task = ours.model_of("task", "float64")
-    results["task.without_dots"] = _time_batched(
-        jax.vmap(without_dots(functools.partial(_rollout_final, task))), args, repeats
-    )
-    results["task.rollout"] = _time_batched(
-        jax.vmap(functools.partial(_rollout_final, task)), args, repeats
-    )
+    robots = _robots("task")
+    results["task.without_dots"] = _time_batched(without_dots(_rollout_final), robots, repeats)
+    results["task.rollout"] = _time_batched(_rollout_final, robots, repeats)
     for key, value in results.items():
         print(f"   {key}: {value['cpu_us_per_robot_step']:.3g} cpu-us/robot-step", flush=True)
     return results
 
 
-def _rollout_final(model, params, gains, reference, pose, rate, actuation):
-    from rrr3jax.simulate import rollout
-
-    return rollout(
-        model,
-        PD(),
-        params,
-        gains,
-        reference,
-        pose,
-        rate,
-        actuation,
-        DT,
-        num_steps=NUM_STEPS,
-        save_every=NUM_STEPS,
-    ).final_state
-
-
 def replica_check() -> dict:
-    """Largest difference between `steps.final_state("full")` and rollout's final state."""
+    """Largest difference between the scan of `step` (`final_state`) and rollout's final
+    state, at batch 4."""
     out = {}
     for kind in ("task", "constrained"):
-        args = ours.batched_arguments(kind, "float64", 4)[2:8]
-        model = ours.model_of(kind, "float64")
-        replica = jax.jit(_final_state_fn(model))(*args)
-        rolled = jax.jit(jax.vmap(functools.partial(_rollout_final, model)))(*args)
-        out[kind] = float(jnp.max(jnp.abs(replica.position - rolled.position)))
+        sims, axes = _robots(kind, batch=4)
+        scanned = jax.jit(jax.vmap(final_state, in_axes=(axes,)))(sims)
+        rolled = jax.jit(jax.vmap(_rollout_final, in_axes=(axes,)))(sims)
+        out[kind] = float(jnp.max(jnp.abs(scanned.position - rolled.position)))
     return out
 
 
@@ -253,18 +279,20 @@ CHUNKS = (None, 64, 128, 256, 512, 1024)
 
 def chunking(quick: bool) -> dict:
     """`simulate_batch(chunk_size=...)` on one device: the batch in one vmap (None) against
-    vmapped chunks run one after another (the choice of `rrr3jax.simulate.DEFAULT_CHUNK`)."""
+    vmapped chunks run one after another (the choice of `rrr3jax.simulation.DEFAULT_CHUNK`)."""
     batch = CHUNK_BATCH
     results = {}
     for kind in ("task", "constrained"):
-        args = ours.batched_arguments(kind, "float64", batch)
+        sim, values = ours.batched(kind, "float64", batch)
         reference = None
         for chunk in CHUNKS[::2] if quick else CHUNKS:
-            compiled, _ = ours.compile_rollout(kind, args, NUM_STEPS, chunk_size=chunk)
-            out = ours.final_pose(kind, jax.block_until_ready(compiled(*args)))
+            compiled, _ = ours.compile_rollout(sim, values, chunk_size=chunk)
+            out = ours.final_pose(jax.block_until_ready(compiled(sim, values)))
             reference = out if reference is None else reference
             timing = measure(
-                lambda c=compiled, a=args: jax.block_until_ready(c(*a)), 1 if quick else 3, warmup=0
+                lambda c=compiled, s=sim, v=values: jax.block_until_ready(c(s, v)),
+                1 if quick else 3,
+                warmup=0,
             )
             label = f"{kind}.{'one_vmap' if chunk is None else f'chunks_of_{chunk}'}"
             results[label] = dict(
@@ -291,9 +319,9 @@ jax.config.update("jax_compilation_cache_dir", {cache!r})
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 import ours
-args = ours.batched_arguments("task", "float64", 1024)
+sim, values = ours.batched("task", "float64", 1024)
 start = time.perf_counter()
-compiled, times = ours.compile_rollout("task", args, 1000)
+compiled, times = ours.compile_rollout(sim, values)
 times["total_s"] = time.perf_counter() - start
 print(json.dumps(times))
 """

@@ -7,9 +7,9 @@ stepping to the joint angles of the pose `home + s (0.05 m, 0.03 m, 0.1 rad)`, o
 1 s with RK4 at dt = 1e-3 s, the torque evaluated at every RK4 stage (continuous
 control; MuJoCo's actuators are evaluated at every stage too). Robot b of a batch
 of B has `s = 0.5 + 0.5 b / max(B - 1, 1)`, so robots differ; the accuracy runs
-use robot `s = 1`. The robot sags under gravity (0.16 rad at most) and keeps a
-type I margin above 0.94 and a type II margin above 0.95: the fast formulation
-runs through.
+and the gradients use the robot of a batch of one, `s = 0.5`. The robot sags under
+gravity (0.16 rad at most) and keeps a type I margin above 0.94 and a type II margin
+above 0.95: the fast formulation runs through.
 """
 
 from __future__ import annotations

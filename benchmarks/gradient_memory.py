@@ -5,7 +5,7 @@ checkpointing the scan.
     python benchmarks/gradient_memory.py --report    # rewrite the .md from the .json only
 
 The gradient is that of the tuning loss (`rrr3jax.losses.Loss`, ISE + effort) with
-respect to the per-joint gains, through `rrr3jax.simulate.rollout` (RK4, dt = 1 ms,
+respect to the per-joint gains, through `rrr3jax.simulation.rollout` (RK4, dt = 1 ms,
 a saved sample every 10 steps), for
 
 - the paper's model (eq. 31) under PD + gravity compensation, horizons 0.25-8 s;
@@ -14,7 +14,7 @@ a saved sample every 10 steps), for
 
 Memory is XLA's `memory_analysis()` of the compiled gradient: `temp_size_in_bytes`
 (the buffers live during the call: the scan's stored residuals dominate), which
-is what checkpointing bounds. `rollout(..., checkpoint=True)` stores one state per
+is what checkpointing bounds. `Simulation(..., checkpoint=True)` stores one state per
 step and recomputes the step from it, and keeps one state per saved sample,
 recomputing the 10 steps between them (`jax.checkpoint` on the step and on the
 block), so memory grows with the saved samples, not the steps.
@@ -44,9 +44,9 @@ from common import ROBOT, provenance  # noqa: E402
 from rrr3jax import robots  # noqa: E402
 from rrr3jax.config import config_from_dict, config_to_dict  # noqa: E402
 from rrr3jax.losses import Loss  # noqa: E402
-from rrr3jax.objective import Parametrization, ProblemParts, objective  # noqa: E402
-from rrr3jax.problem import build_problem  # noqa: E402
+from rrr3jax.objective import Parametrization, objective  # noqa: E402
 from rrr3jax.scenarios import make_scenarios  # noqa: E402
+from rrr3jax.simulation import Simulation  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 DT, SAVE_EVERY = 1e-3, 10
@@ -55,7 +55,7 @@ HORIZONS = {"paper": (0.25, 0.5, 1.0, 2.0, 4.0, 8.0), "full": (0.25, 1.0)}
 QUICK = {"paper": (0.25, 1.0), "full": (0.25,)}
 
 
-def problem_for(model: str, horizon: float):
+def simulation_for(model: str, horizon: float) -> Simulation:
     """canonical-1 in `model` ("paper" or "full") under PD + gravity compensation."""
     data = config_to_dict(robots.load(ROBOT))
     if model == "paper":
@@ -67,33 +67,32 @@ def problem_for(model: str, horizon: float):
             kind="pd_gravity", kp=20.0, kd=3.0, target_pose=[0.76, 0.44, 0.02]
         )
     data["simulation"] = dict(duration=horizon, dt=DT, save_every=SAVE_EVERY, integrator="rk4")
-    return build_problem(config_from_dict(data), jnp.float64)
+    return Simulation.from_config(config_from_dict(data), jnp.float64)
 
 
 def measure(model: str, horizon: float, checkpoint: bool) -> dict:
-    problem = problem_for(model, horizon)
+    sim = simulation_for(model, horizon).replace(checkpoint=checkpoint)
     parametrization = Parametrization()
-    scenarios = make_scenarios(problem)
-    parts = ProblemParts.of(problem)
-    z = parametrization.initial(problem.gains, problem.controller)
+    scenarios = make_scenarios(sim)
+    z = parametrization.initial(sim.gains, sim.controller)
 
-    def loss(z, parts, scenarios):
-        return objective(z, parts, LOSS, scenarios, parametrization, checkpoint)
+    def loss(z, sim, scenarios):
+        return objective(z, sim, LOSS, scenarios, parametrization)
 
     start = time.perf_counter()
-    compiled = jax.jit(jax.grad(loss)).lower(z, parts, scenarios).compile()
+    compiled = jax.jit(jax.grad(loss)).lower(z, sim, scenarios).compile()
     compile_seconds = time.perf_counter() - start
     memory = compiled.memory_analysis()
     times = []
     for _ in range(5):
         start = time.perf_counter()
-        jax.block_until_ready(compiled(z, parts, scenarios))
+        jax.block_until_ready(compiled(z, sim, scenarios))
         times.append(time.perf_counter() - start)
-    grad = compiled(z, parts, scenarios)
+    grad = compiled(z, sim, scenarios)
     return dict(
         model=model,
         horizon_s=horizon,
-        num_steps=problem.num_steps,
+        num_steps=sim.num_steps,
         checkpoint=checkpoint,
         temp_bytes=int(memory.temp_size_in_bytes),
         argument_bytes=int(memory.argument_size_in_bytes),

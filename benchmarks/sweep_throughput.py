@@ -5,7 +5,8 @@
     python benchmarks/sweep_throughput.py --report    # rewrite the .md from the .json only
 
 For each batch size (powers of 4) the script sweeps `gains.kp` over that many
-elements of canonical-1 in one chunk through `rrr3jax.sweep.sweep`: the first
+elements of canonical-1 in one chunk through `rrr3jax.sweep.sweep`
+(`sweep(sim, batch, SweepOptions(chunk_size=batch))`): the first
 call compiles (timed apart, `compile_s`), then `--repeats` calls reuse the
 compiled program and the median of their wall times gives the throughput
 `batch * steps / median` (argument preparation, transfer and reading back the
@@ -38,7 +39,7 @@ from common import ROBOT, provenance
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-def _problem(model: str, steps: int, dt: float):
+def _simulation(model: str, steps: int, dt: float):
     """canonical-1 under a PD (paper model) or PD + gravity compensation (full model)."""
     import tomllib
 
@@ -46,7 +47,7 @@ def _problem(model: str, steps: int, dt: float):
 
     from rrr3jax import robots
     from rrr3jax.config import config_from_dict
-    from rrr3jax.problem import build_problem
+    from rrr3jax.simulation import Simulation
 
     data = tomllib.loads(robots.text(ROBOT))
     target = [0.77, 0.45, 0.02]
@@ -57,7 +58,7 @@ def _problem(model: str, steps: int, dt: float):
         data["model"] = {"kind": "full", "formulation": "constrained"}
         data["controller"] = {"kind": "pd_gravity", "kp": 20.0, "kd": 2.0, "target_pose": target}
     data["simulation"] = {"duration": steps * dt, "dt": dt, "integrator": "rk4"}
-    return build_problem(config_from_dict(data), jnp.float64)
+    return Simulation.from_config(config_from_dict(data), jnp.float64)
 
 
 def worker(args) -> None:
@@ -68,19 +69,20 @@ def worker(args) -> None:
     import numpy as np
 
     from rrr3jax.batches import samples
-    from rrr3jax.sweep import sweep
+    from rrr3jax.sweep import SweepOptions, sweep
 
-    problem = _problem(args.model, args.steps, args.dt)
+    sim = _simulation(args.model, args.steps, args.dt)
     rows = []
     for batch in args.batches:
         gains = {"gains.kp": np.geomspace(5.0, 50.0, batch)}
+        options = SweepOptions(chunk_size=batch)
         begin = time.perf_counter()
-        first = sweep(problem, samples(gains), chunk_size=batch)
+        first = sweep(sim, samples(gains), options)
         first_s = time.perf_counter() - begin
         runs = []
         while len(runs) < args.repeats or (sum(runs) < args.min_time and len(runs) < 100):
             begin = time.perf_counter()
-            again = sweep(problem, samples(gains), chunk_size=batch)
+            again = sweep(sim, samples(gains), options)
             runs.append(time.perf_counter() - begin)
             assert again.traces == 0, "the compiled program was not reused"
         median = statistics.median(runs)

@@ -9,8 +9,9 @@ Sections (each writes `benchmarks/results/throughput_<section>.json`, with the m
 the commit and the date; `report` turns whatever is there into `throughput.md` and
 `throughput.png`, see `throughput_report.py`):
 
-- `grid`: rrr3jax's task, constrained and paper models (`simulate_batch`, default
-  chunks), float64 and float32, batches 1 to 16384, one device: trace+lower and
+- `grid`: rrr3jax's task, constrained and paper models
+  (`rrr3jax.simulation.simulate_batch` over the robots' set points, default chunks),
+  float64 and float32, batches 1 to 16384, one device: trace+lower and
   compile timed apart from the run; the run's median over repeats.
 - `compile`: trace+lower and XLA compile of each model at batch 1024 (float64),
   `COMPILE_REPEATS` times from cleared caches (`jax.clear_caches()`): the compile
@@ -27,7 +28,7 @@ the commit and the date; `report` turns whatever is there into `throughput.md` a
 - `gradients`: `jax.grad` of a 1 s rollout loss in 13 leaves against the forward
   pass, and against 26 batched MuJoCo rollouts of central finite differences.
 - `memory`: XLA's memory analysis of that gradient for 1e3 to 1e5 steps, with
-  and without `rollout(..., checkpoint=True)`.
+  and without `Simulation(checkpoint=True)`.
 - `bound`: see `bound.py` (XLA cost analysis, transcendental costs, HLO op counts,
   step parts, prototypes).
 - `extras`: the batch in cache-sized chunks (`lax.map(..., batch_size=)`) against
@@ -110,15 +111,18 @@ def _grid_rows(kinds, dtypes, batches, repeats, budget, devices=1, mesh=None):
     for dtype in dtypes:
         for kind in kinds:
             for batch in batches:
-                args = ours.batched_arguments(kind, dtype, batch)
+                sim, values = ours.batched(kind, dtype, batch)
                 if mesh is not None:
-                    args = _shard(args, mesh)
-                compiled, compile_times = ours.compile_rollout(kind, args, NUM_STEPS, mesh=mesh)
+                    sim, values = _shard(sim, values, mesh)
+                compiled, compile_times = ours.compile_rollout(sim, values, mesh=mesh)
                 start = time.perf_counter()
-                output = jax.block_until_ready(compiled(*args))
+                output = jax.block_until_ready(compiled(sim, values))
                 first = time.perf_counter() - start
                 timing = timed(
-                    lambda c=compiled, a=args: jax.block_until_ready(c(*a)), budget, repeats, first
+                    lambda c=compiled, s=sim, v=values: jax.block_until_ready(c(s, v)),
+                    budget,
+                    repeats,
+                    first,
                 )
                 leaf = jax.tree_util.tree_leaves(output)[0]
                 rows.append(
@@ -129,9 +133,9 @@ def _grid_rows(kinds, dtypes, batches, repeats, budget, devices=1, mesh=None):
                         model=kind,
                         dtype=dtype,
                         devices=devices,
-                        state_dtype=ours.state_dtype(kind, output),
+                        state_dtype=ours.state_dtype(output),
                         output_devices=len(leaf.sharding.device_set),
-                        final_pose_robot0=ours.final_pose(kind, output)[0].tolist(),
+                        final_pose_robot0=ours.final_pose(output)[0].tolist(),
                         **compile_times,
                     )
                 )
@@ -149,15 +153,13 @@ def _summary(row: dict) -> str:
     )
 
 
-def _shard(args, mesh):
+def _shard(sim, values, mesh):
+    """`sim` replicated over the devices of `mesh`, the batch's `values` split over them."""
     from jax.sharding import NamedSharding, PartitionSpec
 
-    batch_sharding = NamedSharding(mesh, PartitionSpec("batch"))
-    replicated = NamedSharding(mesh, PartitionSpec())
-    model, controller, *batched, dt = args
-    model = jax.device_put(model, replicated)
-    batched = jax.device_put(batched, batch_sharding)
-    return (model, controller, *batched, dt)
+    sim = jax.device_put(sim, NamedSharding(mesh, PartitionSpec()))
+    values = jax.device_put(values, NamedSharding(mesh, PartitionSpec("batch")))
+    return sim, values
 
 
 def section_grid(quick: bool) -> dict:
@@ -215,11 +217,11 @@ def section_compile(quick: bool) -> dict:
     that runs on machines of other speeds compare through the ratio."""
     rows = []
     for kind in ours.KINDS:
-        args = ours.batched_arguments(kind, "float64", COMPILE_BATCH)
+        sim, values = ours.batched(kind, "float64", COMPILE_BATCH)
         runs, references = [], []
         for _ in range(1 if quick else COMPILE_REPEATS):
             jax.clear_caches()
-            runs.append(ours.compile_rollout(kind, args, NUM_STEPS)[1])
+            runs.append(ours.compile_rollout(sim, values)[1])
             jax.clear_caches()
             references.append(_compile_reference())
         totals = [r["lower_s"] + r["compile_s"] for r in runs]
@@ -262,7 +264,7 @@ def worker_devices(quick: bool) -> dict:
         raise RuntimeError(
             "the devices worker needs XLA_FLAGS=--xla_force_host_platform_device_count=2"
         )
-    from rrr3jax.simulate import batch_mesh
+    from rrr3jax.simulation import batch_mesh
 
     mesh = batch_mesh(devices[:2])
     batches = (1024,) if quick else (1024, 4096, 16384)

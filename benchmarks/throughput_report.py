@@ -496,7 +496,7 @@ def _bound_lines(bound, grid) -> list[str]:
         )
     lines += [
         "",
-        f"Replica and prototype against rollout (max final-pose difference): "
+        f"The scan of `step` against rollout (max final-state difference): "
         f"{bound['replica_check']}",
         "",
     ]

@@ -34,13 +34,13 @@ from rrr3jax import robots  # noqa: E402
 from rrr3jax.batches import grid  # noqa: E402
 from rrr3jax.dynamics.base import STATUS_NAMES  # noqa: E402
 from rrr3jax.kinematics import inverse_kinematics  # noqa: E402
-from rrr3jax.problem import build_problem  # noqa: E402
+from rrr3jax.simulation import Simulation  # noqa: E402
 from rrr3jax.sweep import sweep  # noqa: E402
 
 STEP = 0.005  # [rad], the paper's joint step
 
 
-def problem_for(model: str, controller: str, duration: float, dt: float):
+def simulation_for(model: str, controller: str, duration: float, dt: float) -> Simulation:
     """canonical-1 stepping every joint by `STEP` under `controller`."""
     import dataclasses
 
@@ -63,7 +63,7 @@ def problem_for(model: str, controller: str, duration: float, dt: float):
     config = dataclasses.replace(
         config, model=model_config, controller=controller_config, simulation=simulation
     )
-    return build_problem(config, jnp.float64)
+    return Simulation.from_config(config, jnp.float64)
 
 
 def edges(values: np.ndarray) -> np.ndarray:
@@ -103,8 +103,8 @@ def draw(path: Path, kp, kd, results: dict) -> None:
 
 def plain_pd_check(kp, kd_value, duration, dt):
     """The full model under a plain PD along the Kp axis, Kd fixed."""
-    problem = problem_for("full", "pd", duration, dt)
-    return sweep(problem, grid({"gains.kp": kp, "gains.kd": [kd_value]}))
+    sim = simulation_for("full", "pd", duration, dt)
+    return sweep(sim, grid({"gains.kp": kp, "gains.kd": [kd_value]}))
 
 
 def main(argv=None) -> None:
@@ -122,8 +122,8 @@ def main(argv=None) -> None:
     begin = time.perf_counter()
     results, timings = {}, {}
     for label, model in (("paper model (eq. 31)", "paper"), ("full model (constrained)", "full")):
-        problem = problem_for(model, "pd_gravity", args.duration, args.dt)
-        results[label] = result = sweep(problem, grid({"gains.kp": kp, "gains.kd": kd}))
+        sim = simulation_for(model, "pd_gravity", args.duration, args.dt)
+        results[label] = result = sweep(sim, grid({"gains.kp": kp, "gains.kd": kd}))
         timings[label] = (result.compile_seconds, result.run_seconds)
     draw(args.out / "gain_heatmaps.png", kp, kd, results)
     check_kp = np.geomspace(0.01, args.kp[1], args.points)  # from the paper's Kp = 0.01

@@ -47,11 +47,18 @@ import numpy as np  # noqa: E402
 
 from rrr3jax import robots  # noqa: E402
 from rrr3jax.dynamics.constrained import ConstrainedModel  # noqa: E402
-from rrr3jax.identify import Noise, add_noise, identify, relative_errors  # noqa: E402
+from rrr3jax.identify import (  # noqa: E402
+    IdentifyOptions,
+    Noise,
+    add_noise,
+    identify,
+    relative_errors,
+)
 from rrr3jax.identify.data import smoothing_penalties  # noqa: E402
 from rrr3jax.identify.excitation import excitation_data, multisine_pose  # noqa: E402
 from rrr3jax.identify.report import write_report  # noqa: E402
 from rrr3jax.identify.study import noise_study  # noqa: E402
+from rrr3jax.simulation import Simulation  # noqa: E402
 
 TRUE_INERTIA = dict(
     rotor=[0.1, 0.11, 0.09],
@@ -73,7 +80,7 @@ NOISE = Noise(theta=2e-5, tau=0.02)  # [rad, N m]: a 16-bit encoder and current 
 STUDY_COUNT, STUDY_OUTPUT_ERROR = 12, 2
 
 
-def true_robot(prior):
+def true_robot(prior: Simulation):
     inertia = prior.params.inertia._replace(
         **{k: jnp.asarray(v, jnp.float64) for k, v in TRUE_INERTIA.items()}
     )
@@ -198,10 +205,10 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     timings = {}
 
-    prior = robots.load("canonical-1", dtype=jnp.float64)
+    prior = Simulation.from_config(robots.load("canonical-1", dtype=jnp.float64))
     truth = true_robot(prior)
     reference = multisine_pose(
-        truth, prior.initial_pose, AMPLITUDE, BASE_FREQUENCY, HARMONICS, dtype=jnp.float64
+        truth, prior.initial.pose, AMPLITUDE, BASE_FREQUENCY, HARMONICS, dtype=jnp.float64
     )
     clock = time.perf_counter()
     clean, trajectory = excitation_data(ConstrainedModel(), truth, reference, DURATION, DT)
@@ -217,24 +224,24 @@ def main(argv=None) -> int:
     noisy_data = add_noise(encoders, NOISE, np.random.default_rng(0))
     smoothing = smoothing_penalties(noisy_data.t, noisy_data.theta)  # GCV, reused below
     clock = time.perf_counter()
-    noisy = identify(prior, noisy_data, noise=NOISE, smoothing=smoothing)
+    noisy = identify(prior, noisy_data, IdentifyOptions(noise=NOISE, smoothing=smoothing))
     timings["identify (noisy, three estimators)"] = time.perf_counter() - clock
     write_report(out / "noisy", noisy, truth, header="# Noisy data")
 
     clock = time.perf_counter()
     torque_studies = noise_study(
-        prior, clean, truth, TORQUE_NOISE, STUDY_COUNT, seed=1,
-        estimators=("least_squares", "equation_error"), reference=noiseless,
-    )  # fmt: skip
+        prior, clean, truth, TORQUE_NOISE, STUDY_COUNT, seed=1, reference=noiseless
+    )
     timings[f"torque-noise study, least squares + equation error ({STUDY_COUNT}, vmapped)"] = (
         time.perf_counter() - clock
     )
     clock = time.perf_counter()
+    sensor_options = IdentifyOptions(
+        estimators=("least_squares", "equation_error"), smoothing=smoothing
+    )
     studies = noise_study(
-        prior, encoders, truth, NOISE, STUDY_COUNT, seed=2,
-        estimators=("least_squares", "equation_error"), reference=noiseless,
-        smoothing=smoothing,
-    )  # fmt: skip
+        prior, encoders, truth, NOISE, STUDY_COUNT, sensor_options, seed=2, reference=noiseless
+    )
     timings[f"sensor-noise study, least squares + equation error ({STUDY_COUNT}, vmapped)"] = (
         time.perf_counter() - clock
     )
@@ -246,11 +253,10 @@ def main(argv=None) -> int:
             truth,
             NOISE,
             STUDY_OUTPUT_ERROR,
+            sensor_options.replace(estimators=("output_error",)),
             seed=2,
-            estimators=("output_error",),
             reference=noiseless,
-            smoothing=smoothing,
-        )  # fmt: skip
+        )
     )
     timings[f"sensor-noise study, output error ({STUDY_OUTPUT_ERROR}, looped)"] = (
         time.perf_counter() - clock

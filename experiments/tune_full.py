@@ -25,7 +25,6 @@ halves the compilation against evaluating it in every RK4 stage). Writes `step.p
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 from pathlib import Path
 
@@ -47,9 +46,9 @@ from rrr3jax.kinematics import inverse_kinematics  # noqa: E402
 from rrr3jax.losses import Loss, reference_angles  # noqa: E402
 from rrr3jax.metrics import response_metrics  # noqa: E402
 from rrr3jax.plotting import save_loss_histories  # noqa: E402
-from rrr3jax.problem import build_problem  # noqa: E402
 from rrr3jax.scenarios import make_scenarios  # noqa: E402
-from rrr3jax.tune import evaluate, tune  # noqa: E402
+from rrr3jax.simulation import Simulation  # noqa: E402
+from rrr3jax.tune import TuneOptions, evaluate, format_iteration, tune  # noqa: E402
 
 HOME = np.array([0.75, 0.4330127, 0.0])
 STEP_OFFSET = np.array([0.03, 0.02, 0.05])  # [m, m, rad]
@@ -65,7 +64,7 @@ LOSSES = {
 }
 
 
-def full_problem(initial_pose):
+def full_simulation(initial_pose) -> Simulation:
     """canonical-1, constrained full model, PD + gravity compensation (sampled: held over
     each step, as on a real controller), at rest at `initial_pose`."""
     data = config_to_dict(robots.load("canonical-1"))
@@ -75,8 +74,8 @@ def full_problem(initial_pose):
         kind="pd_gravity", kp=START[0], kd=START[1], trajectory=dict(kind="circle", **CIRCLE)
     )
     data["simulation"] = dict(duration=DURATION, dt=DT, save_every=SAVE_EVERY, integrator="rk4")
-    problem = build_problem(config_from_dict(data), jnp.float64)
-    return dataclasses.replace(problem, control="sampled")
+    sim = Simulation.from_config(config_from_dict(data), jnp.float64)
+    return sim.replace(control="sampled")
 
 
 def mass_samples(params):
@@ -94,29 +93,30 @@ def main(argv=None) -> int:
     start = time.perf_counter()
 
     circle_start = HOME + np.array([CIRCLE["radius"], 0.0, 0.0])
-    circle_problem = full_problem(circle_start)
-    step_problem = full_problem(HOME)
+    circle_sim = full_simulation(circle_start)
+    step_sim = full_simulation(HOME)
     target = jnp.asarray(HOME + STEP_OFFSET)
-    theta_target = inverse_kinematics(step_problem.params.geometry, target).theta
+    theta_target = inverse_kinematics(step_sim.params.geometry, target).theta
     zero, one = jnp.zeros((), target.dtype), jnp.ones((), target.dtype)
     step_reference = CircleTrajectory(target[:2], zero, one, target[2], theta_target)
-    problems = {"step": step_problem, "circle": circle_problem}
-    references = {"step": step_reference, "circle": circle_problem.reference}
+    sims = {"step": step_sim, "circle": circle_sim}
+    references = {"step": step_reference, "circle": circle_sim.reference}
 
     results, responses = {}, {}
-    for name, problem in problems.items():
-        scenarios = make_scenarios(problem, [references[name]], mass_samples(problem.params))
+    for name, sim in sims.items():
+        scenarios = make_scenarios(sim, [references[name]], mass_samples(sim.params))
         print(f"{name}: Adam on per-joint Kp, Kd over {len(MASSES)} platform masses")
+        options = TuneOptions(optimizer="adam", iterations=ITERATIONS, learning_rate=0.1)
         result = tune(
-            problem, LOSSES[name], scenarios=scenarios, optimizer="adam", iterations=ITERATIONS,
-            learning_rate=0.1, log=print,
+            sim, LOSSES[name], scenarios, options,
+            callback=lambda record: print(format_iteration(record)),
         )  # fmt: skip
         results[name] = result
         runs = {}
-        for label, gains in (("before", problem.gains), ("after", result.gains)):
-            trajectories, terms = evaluate(problem, LOSSES[name], gains, scenarios=scenarios)
+        for label, scored in (("before", sim), ("after", result.simulation)):
+            trajectories, terms = evaluate(scored, LOSSES[name], scenarios)
             nominal = jax.tree_util.tree_map(lambda a: a[1], trajectories)  # m_p = 0.3 kg
-            desired = reference_angles(nominal, references[name], problem.params)
+            desired = reference_angles(nominal, references[name], sim.params)
             metrics = response_metrics(nominal, desired)
             runs[label] = dict(
                 t=np.asarray(nominal.t),
@@ -202,7 +202,7 @@ def main(argv=None) -> int:
         result = results[name]
         for label in ("before", "after"):
             r = runs[label]
-            gains = problems[name].gains if label == "before" else result.gains
+            gains = sims[name].gains if label == "before" else result.gains
             loss = result.initial_loss if label == "before" else result.loss
             m = r["metrics"]
             kp = ", ".join(f"{v:.3g}" for v in np.asarray(gains.kp))

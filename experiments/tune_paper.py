@@ -29,7 +29,6 @@ and `summary.md`.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 from pathlib import Path
 
@@ -50,8 +49,8 @@ from rrr3jax.controllers import Gains  # noqa: E402
 from rrr3jax.losses import Loss  # noqa: E402
 from rrr3jax.metrics import response_metrics  # noqa: E402
 from rrr3jax.plotting import save_loss_histories  # noqa: E402
-from rrr3jax.problem import build_problem  # noqa: E402
-from rrr3jax.tune import evaluate, tune  # noqa: E402
+from rrr3jax.simulation import Simulation  # noqa: E402
+from rrr3jax.tune import TuneOptions, evaluate, format_iteration, tune  # noqa: E402
 
 STEP = 0.005  # [rad] the paper's joint step
 SETTLING = 0.4  # [s] the paper's settling time
@@ -59,13 +58,13 @@ PRINTED = (0.01, 0.1)  # Appendix C: Kp [N m / rad], Kd [N m s / rad]
 DURATION = 0.8  # [s]
 
 
-def paper_problem(controller: str, kp: float, kd: float, dt: float, save_every: int):
+def paper_simulation(controller: str, kp: float, kd: float, dt: float, save_every: int):
     """canonical-1 in the paper's model (eq. 31) stepping every joint by `STEP`."""
     data = config_to_dict(robots.load("canonical-1"))
     data["model"] = {"kind": "paper", "reading": "eq31"}
     data["controller"] = dict(kind=controller, kp=kp, kd=kd, target_joints=[STEP] * 3)
     data["simulation"] = dict(duration=DURATION, dt=dt, save_every=save_every, integrator="rk4")
-    return build_problem(config_from_dict(data), jnp.float64)
+    return Simulation.from_config(config_from_dict(data), jnp.float64)
 
 
 def closed_form(rotor: float, settling: float) -> tuple[float, float]:
@@ -75,8 +74,8 @@ def closed_form(rotor: float, settling: float) -> tuple[float, float]:
     return kp, 2.0 * np.sqrt(kp * rotor)
 
 
-def response(problem, loss, gains) -> dict:
-    trajectories, terms = evaluate(problem, loss, gains)
+def response(sim, loss, gains) -> dict:
+    trajectories, terms = evaluate(sim.replace(gains=gains), loss)
     one = jax.tree_util.tree_map(lambda a: a[0], trajectories)
     metrics = response_metrics(one, jnp.full(3, STEP))
     return dict(
@@ -95,8 +94,8 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
 
-    compensated = paper_problem("pd_gravity", *PRINTED, dt=1e-3, save_every=5)
-    plain = paper_problem("pd", *PRINTED, dt=1e-4, save_every=50)
+    compensated = paper_simulation("pd_gravity", *PRINTED, dt=1e-3, save_every=5)
+    plain = paper_simulation("pd", *PRINTED, dt=1e-4, save_every=50)
     rotor = float(compensated.params.inertia.rotor[0])
     _, _, jac = compensated.model.linearization(compensated.params)
     gravity_torque = np.asarray(
@@ -113,14 +112,12 @@ def main(argv=None) -> int:
     loss_pd = Loss(**shape, torque_limit=100.0, limit=100.0, settling_target=SETTLING)
 
     print("tuning PD + gravity compensation from the printed gains")
-    tuned_gc = tune(
-        compensated, loss_gc, optimizer="lbfgs", iterations=100, tie_joints=True, log=print
-    )
+    options = TuneOptions(optimizer="lbfgs", iterations=100, tie_joints=True)
+    log = lambda record: print(format_iteration(record))  # noqa: E731
+    tuned_gc = tune(compensated, loss_gc, options=options, callback=log)
     print("tuning the plain PD (large Kp) from Kp = 1e3, Kd = 1e2")
-    plain_start = dataclasses.replace(plain, gains=Gains(jnp.full(3, 1e3), jnp.full(3, 1e2)))
-    tuned_pd = tune(
-        plain_start, loss_pd, optimizer="lbfgs", iterations=100, tie_joints=True, log=print
-    )
+    plain_start = plain.replace(gains=Gains(jnp.full(3, 1e3), jnp.full(3, 1e2)))
+    tuned_pd = tune(plain_start, loss_pd, options=options, callback=log)
 
     printed = Gains(jnp.full(3, PRINTED[0]), jnp.full(3, PRINTED[1]))
     cases = {

@@ -23,7 +23,6 @@ and from Kp = Kd = 1. Writes `landscape.png` and `summary.md`.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 from pathlib import Path
 
@@ -37,13 +36,13 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from tune_paper import PRINTED, SETTLING, STEP, closed_form, paper_problem  # noqa: E402
+from tune_paper import PRINTED, SETTLING, STEP, closed_form, paper_simulation  # noqa: E402
 
 from rrr3jax.controllers import Gains  # noqa: E402
 from rrr3jax.losses import Loss  # noqa: E402
-from rrr3jax.objective import ProblemParts, batch_rollout, scenario_terms  # noqa: E402
+from rrr3jax.objective import batch_rollout, scenario_terms  # noqa: E402
 from rrr3jax.scenarios import make_scenarios  # noqa: E402
-from rrr3jax.tune import tune  # noqa: E402
+from rrr3jax.tune import TuneOptions, format_iteration, tune  # noqa: E402
 
 GRID = 81
 KP_RANGE = (5.0, 500.0)  # [N m / rad]
@@ -57,12 +56,12 @@ LOSSES = {
 
 
 @jax.jit
-def grid_terms(parts, scenarios, loss, kp, kd):
+def grid_terms(sim, scenarios, loss, kp, kd):
     """Every loss term (C,) of the scenario for gains `kp`, `kd` (C,) shared by the joints."""
 
     def one(kp, kd):
         gains = Gains(jnp.full(3, kp), jnp.full(3, kd))
-        trajectories = batch_rollout(parts, scenarios, gains, parts.controller)
+        trajectories = batch_rollout(sim.replace(gains=gains), scenarios)
         return {k: v[0] for k, v in scenario_terms(loss, trajectories, scenarios).items()}
 
     return jax.vmap(one)(kp, kd)
@@ -75,17 +74,16 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
 
-    problem = paper_problem("pd_gravity", *PRINTED, dt=1e-3, save_every=1)
-    rotor = float(problem.params.inertia.rotor[0])
-    scenarios = make_scenarios(problem)
-    parts = ProblemParts.of(problem)
+    sim = paper_simulation("pd_gravity", *PRINTED, dt=1e-3, save_every=1)
+    rotor = float(sim.params.inertia.rotor[0])
+    scenarios = make_scenarios(sim)
 
     kp_axis = np.geomspace(*KP_RANGE, GRID)
     kd_axis = np.geomspace(*KD_RANGE, GRID)
     kp_grid, kd_grid = np.meshgrid(kp_axis, kd_axis, indexing="ij")
     grid_start = time.perf_counter()
     chunks = [
-        grid_terms(parts, scenarios, LOSSES["design"], jnp.asarray(kp), jnp.asarray(kd))
+        grid_terms(sim, scenarios, LOSSES["design"], jnp.asarray(kp), jnp.asarray(kd))
         for kp, kd in zip(kp_grid, kd_grid, strict=True)
     ]
     terms = {k: np.stack([np.asarray(c[k]) for c in chunks]) for k in chunks[0]}
@@ -106,11 +104,11 @@ def main(argv=None) -> int:
         best_gains = (kp_grid[best], kd_grid[best])
         runs = {}
         for label, (kp0, kd0) in starts.items():
-            begin = dataclasses.replace(problem, gains=Gains(jnp.full(3, kp0), jnp.full(3, kd0)))
+            begin = sim.replace(gains=Gains(jnp.full(3, kp0), jnp.full(3, kd0)))
             print(f"{name} loss, L-BFGS from {label}")
-            runs[label] = tune(
-                begin, loss, optimizer="lbfgs", iterations=150, tie_joints=True, log=print
-            )
+            options = TuneOptions(optimizer="lbfgs", iterations=150, tie_joints=True)
+            log = lambda record: print(format_iteration(record))  # noqa: E731
+            runs[label] = tune(begin, loss, options=options, callback=log)
         panels[name] = (values, best_gains, runs)
         ref_name, (kp_ref, kd_ref) = references[name]
         for label, result in runs.items():

@@ -1,8 +1,9 @@
 """rrr3jax: screw-theory kinematics and closed-chain dynamics of the planar 3RRR robot.
 
-The public API, name by name. `simulate`, `sweep`, `tune` and `identify` are the
-functions of the modules of the same name (import from the modules, e.g.
-`from rrr3jax.batches import grid`, for their other names).
+The public API, name by name: a `Simulation` built from a packaged robot or a config,
+run by `simulate` and batched by `simulate_batch`, swept (`sweep`), tuned (`tune`) and
+identified (`identify`). Import from the subpackages for their other names, e.g.
+`from rrr3jax.batches import grid`.
 """
 
 from importlib.metadata import PackageNotFoundError, version
@@ -29,14 +30,19 @@ from rrr3jax.params import Inertia as Inertia
 from rrr3jax.params import RobotParams as RobotParams
 from rrr3jax.params import make_params as make_params
 from rrr3jax.phase import Phase as Phase
-from rrr3jax.problem import Problem as Problem
-from rrr3jax.problem import build_problem as build_problem
-from rrr3jax.simulate import Actuation as Actuation
-from rrr3jax.simulate import Trajectory as Trajectory
-from rrr3jax.simulate import ideal_actuation as ideal_actuation
-from rrr3jax.simulate import rollout as rollout
-from rrr3jax.simulate import simulate as simulate
-from rrr3jax.simulate import simulate_batch as simulate_batch
+from rrr3jax.simulation import Actuation as Actuation
+from rrr3jax.simulation import InitialState as InitialState
+from rrr3jax.simulation import Simulation as Simulation
+from rrr3jax.simulation import State as State
+from rrr3jax.simulation import Trajectory as Trajectory
+from rrr3jax.simulation import batch_axes as batch_axes
+from rrr3jax.simulation import ideal_actuation as ideal_actuation
+from rrr3jax.simulation import init as init
+from rrr3jax.simulation import rollout as rollout
+from rrr3jax.simulation import simulate as simulate
+from rrr3jax.simulation import simulate_batch as simulate_batch
+from rrr3jax.simulation import step as step
+from rrr3jax.simulation import with_values as with_values
 from rrr3jax.sweep import sweep as sweep
 from rrr3jax.tune import tune as tune
 

@@ -14,8 +14,6 @@ Pillow, MP4 through ffmpeg where it is installed.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
@@ -31,6 +29,7 @@ from rrr3jax.events import find_events
 from rrr3jax.kinematics import joint_positions
 from rrr3jax.plotting import CHAIN_COLORS
 from rrr3jax.report import Result
+from rrr3jax.results import atomic_write
 
 DEFAULT_FPS = 25.0
 """Frames per second of playback, unless the result needs more than `DEFAULT_MAX_FRAMES`."""
@@ -380,20 +379,14 @@ class RobotAnimation:
         """Writes every frame to `path` (.gif, or .mp4 with ffmpeg) atomically."""
         path = Path(path)
         writer = movie_writer(path, 1.0 / self.plan.interval)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-        os.close(fd)
-        try:
+
+        def write(tmp):
             with writer.saving(self.figure, tmp, self.dpi):
                 for frame in range(self.frame_count):
                     self.draw(frame)
                     writer.grab_frame()
-            umask = os.umask(0)  # mkstemp made it 0600; give it the mode a new file gets
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+
+        atomic_write(path, write)
 
 
 class _GifWriter(mpl_animation.PillowWriter):

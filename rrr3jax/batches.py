@@ -1,7 +1,7 @@
-"""The values a sweep sets: a `Batch` of elements, made by `grid` or `samples`.
+"""Studies layer: the values a sweep sets, a `Batch` of elements made by `grid` or `samples`.
 
-`grid` takes the product of axes, `samples` explicit rows, for leaves addressed
-by dotted names (`rrr3jax.leaves`).
+`grid` takes the product of axes, `samples` explicit rows, for leaves of a
+`Simulation` addressed by dotted names (`rrr3jax.simulation.resolve`).
 
 Examples:
   >>> from rrr3jax.batches import grid

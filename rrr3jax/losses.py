@@ -1,4 +1,4 @@
-"""Differentiable loss terms of a simulated response, for gradient tuning.
+"""Tuning: differentiable loss terms of a simulated response.
 
 Every term is a pure, smooth function of one `Trajectory`'s saved samples (vmap
 over a batch), integrated with the trapezoid rule of `rrr3jax.metrics` (shared
@@ -41,7 +41,7 @@ from jax import Array
 from rrr3jax.dynamics.base import OK
 from rrr3jax.metrics import error_integrals, step_of, trapezoid
 from rrr3jax.params import RobotParams
-from rrr3jax.simulate import Trajectory
+from rrr3jax.simulation import Trajectory
 
 TERMS = ("ise", "itae", "effort", "overshoot", "torque_limit", "settling", "status")
 

@@ -39,7 +39,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
-from rrr3jax.simulate import Trajectory
+from rrr3jax.simulation import Trajectory
 
 
 class ErrorIntegrals(NamedTuple):

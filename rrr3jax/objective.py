@@ -1,8 +1,8 @@
-"""The tuning objective: the weighted mean of a `Loss` over scenarios, in the tuned variables.
+"""Tuning: the weighted mean of a `Loss` over scenarios, in the tuned variables.
 
-The optimizer's variables `z` are mapped to gains and controller fields
-(`Parametrization`), every scenario is simulated with them (`batch_rollout`), and
-`objective` averages the `Loss` over the scenarios.
+The optimizer's variables `z` are mapped to gains and controller fields of a
+`Simulation` (`Parametrization`, `with_variables`), every scenario is simulated with
+them (`batch_rollout`), and `objective` averages the `Loss` over the scenarios.
 
 `forward_gradient` makes the reverse-mode derivative of such a function out of one
 forward-mode derivative per variable.
@@ -21,9 +21,8 @@ from jax.flatten_util import ravel_pytree
 
 from rrr3jax.controllers.base import Gains
 from rrr3jax.losses import Loss
-from rrr3jax.problem import Problem
-from rrr3jax.scenarios import Scenarios
-from rrr3jax.simulate import Trajectory, rollout
+from rrr3jax.scenarios import Scenarios, scenario_axes
+from rrr3jax.simulation import Simulation, Trajectory, rollout
 
 PARAMETRIZATIONS = ("log", "softplus")
 GAIN_NAMES = ("kp", "kd")
@@ -59,16 +58,32 @@ class Parametrization:
     tie_joints: bool = False
     positivity: str = "log"
 
-    def validate(self, gains: Gains, controller) -> None:
-        """Checks the parametrization against a problem's gains and controller.
+    def __post_init__(self):
+        """Checks the names (any sequence of them is kept as a tuple).
 
         Raises:
-          ValueError: one line, starting "tune:", for an unknown gain, field or
-            positivity, nothing to tune, or starting gains that are not positive.
+          ValueError: one line, starting "tune:", for an unknown gain or positivity, or
+            nothing to tune.
         """
+        object.__setattr__(self, "gains", tuple(self.gains))
+        object.__setattr__(self, "controller_fields", tuple(self.controller_fields))
         unknown = [g for g in self.gains if g not in GAIN_NAMES]
         if unknown:
             raise ValueError(f"tune: unknown gain(s) {unknown}; tune a subset of {GAIN_NAMES}")
+        if not self.gains and not self.controller_fields:
+            raise ValueError("tune: nothing to tune; name gains and/or controller_fields")
+        if self.positivity not in PARAMETRIZATIONS:
+            raise ValueError(
+                f"tune: unknown positivity {self.positivity!r}; choose one of {PARAMETRIZATIONS}"
+            )
+
+    def validate(self, gains: Gains, controller) -> None:
+        """Checks the parametrization against a simulation's gains and controller.
+
+        Raises:
+          ValueError: one line, starting "tune:", for a field the controller does not
+            have, or starting gains that are not positive.
+        """
         fields = _field_names(controller)
         for name in self.controller_fields:
             if name not in fields or not hasattr(getattr(controller, name), "shape"):
@@ -77,12 +92,6 @@ class Parametrization:
                     f"tune: the controller {type(controller).__name__} has no array field "
                     f"{name!r}; choose from {arrays or 'none (it has no array fields)'}"
                 )
-        if not self.gains and not self.controller_fields:
-            raise ValueError("tune: nothing to tune; name gains and/or controller_fields")
-        if self.positivity not in PARAMETRIZATIONS:
-            raise ValueError(
-                f"tune: unknown positivity {self.positivity!r}; choose one of {PARAMETRIZATIONS}"
-            )
         for name in self.gains:
             k = np.asarray(getattr(gains, name))
             if not np.all(np.isfinite(k)) or np.any(k <= 0):
@@ -101,7 +110,7 @@ class Parametrization:
         return jnp.log(k) if self.positivity == "log" else k + jnp.log(-jnp.expm1(-k))
 
     def initial(self, gains: Gains, controller) -> dict:
-        """The variables `z` of the problem's gains and controller.
+        """The variables `z` of a simulation's gains and controller.
 
         Returns:
           `{gain name: (3,), or (1,) with tie_joints; "controller": {field: array}}`.
@@ -124,73 +133,24 @@ class Parametrization:
         return gains._replace(**tuned), _replace_fields(controller, z["controller"])
 
 
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class ProblemParts:
-    """The parts of a `Problem` a tuning step reads, as a pytree (a jit argument).
-
-    Arrays are leaves; the rollout's static options (`static`, sorted pairs) are static.
-    """
-
-    model: Any
-    controller: Any
-    gains: Gains
-    actuation: Any
-    dt: jax.Array
-    static: tuple = dataclasses.field(metadata=dict(static=True))
-
-    @classmethod
-    def of(cls, problem: Problem) -> ProblemParts:
-        """The parts of `problem`, `dt` as an array of the problem's float dtype."""
-        return cls(
-            problem.model,
-            problem.controller,
-            problem.gains,
-            problem.actuation,
-            jnp.asarray(problem.dt, problem.initial_pose.dtype),
-            tuple(sorted(problem.options().items())),
-        )
-
-    def options(self) -> dict:
-        """The static keyword arguments of `rollout`, as `Problem.options` gives them."""
-        return dict(self.static)
+def with_variables(sim: Simulation, z: dict, parametrization: Parametrization) -> Simulation:
+    """`sim` with the gains and controller fields of the variables `z` put in."""
+    gains, controller = parametrization.apply(z, sim.gains, sim.controller)
+    return sim.replace(gains=gains, controller=controller)
 
 
-def batch_rollout(
-    problem: Problem | ProblemParts,
-    scenarios: Scenarios,
-    gains: Gains,
-    controller,
-    checkpoint=False,
-) -> Trajectory:
-    """`rollout` of every scenario (vmapped) with the given gains and controller.
+def batch_rollout(sim: Simulation, scenarios: Scenarios) -> Trajectory:
+    """`rollout` of every scenario, one `jax.vmap` over `scenarios.batched(sim)`.
 
     Args:
-      problem: the model, actuation, `dt` and static options.
+      sim: the simulation: its model, controller, gains, actuation, `dt` and static
+        fields are shared by every scenario.
       scenarios: B situations (leading axis B on every leaf).
-      gains: the `Gains`, shared by every scenario.
-      controller: the controller, shared by every scenario.
-      checkpoint: as for `rollout`.
 
     Returns:
       The `Trajectory` of every scenario, each leaf with a leading axis B.
     """
-    run = lambda reference, params, pose, rate: rollout(  # noqa: E731
-        problem.model,
-        controller,
-        params,
-        gains,
-        reference,
-        pose,
-        rate,
-        problem.actuation,
-        problem.dt,
-        checkpoint=checkpoint,
-        **problem.options(),
-    )
-    return jax.vmap(run)(
-        scenarios.reference, scenarios.params, scenarios.initial_pose, scenarios.initial_pose_rate
-    )
+    return jax.vmap(rollout, in_axes=(scenario_axes(sim),))(scenarios.batched(sim))
 
 
 def scenario_terms(loss: Loss, trajectories: Trajectory, scenarios: Scenarios) -> dict:
@@ -200,24 +160,22 @@ def scenario_terms(loss: Loss, trajectories: Trajectory, scenarios: Scenarios) -
 
 def objective(
     z: dict,
-    problem: Problem | ProblemParts,
+    sim: Simulation,
     loss: Loss,
     scenarios: Scenarios,
     parametrization: Parametrization,
-    checkpoint: bool = False,
 ) -> jax.Array:
     """The weighted mean () over `scenarios` of `loss` at variables `z`.
 
     Args:
       z: the optimizer's variables (see `Parametrization.initial`).
-      problem: the model, gains, controller, actuation, `dt` and static options.
+      sim: the simulation whose gains and controller fields `z` replaces (with
+        `checkpoint=True`, differentiated with `jax.checkpoint`).
       loss: the `Loss`.
       scenarios: B situations and their weights.
       parametrization: how `z` maps to gains and controller fields.
-      checkpoint: as for `rollout`.
     """
-    gains, controller = parametrization.apply(z, problem.gains, problem.controller)
-    trajectories = batch_rollout(problem, scenarios, gains, controller, checkpoint)
+    trajectories = batch_rollout(with_variables(sim, z, parametrization), scenarios)
     per_scenario = jax.vmap(loss)(trajectories, scenarios.reference, scenarios.params)
     return jnp.sum(scenarios.weight * per_scenario) / jnp.sum(scenarios.weight)
 

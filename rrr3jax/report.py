@@ -30,9 +30,9 @@ from rrr3jax.events import Event, find_events
 from rrr3jax.kinematics import inverse_kinematics
 from rrr3jax.metrics import response_metrics
 from rrr3jax.plotting import CHAIN_COLORS
-from rrr3jax.problem import build_model, build_reference
 from rrr3jax.results import load_npz
-from rrr3jax.simulate import Trajectory
+from rrr3jax.simulation import Trajectory
+from rrr3jax.simulation._config import build_model, build_reference
 
 SAMPLE_FIELDS = tuple(name for name in Trajectory._fields if name != "final_state")
 """The per-sample arrays of a result: every `Trajectory` field but the final state."""
@@ -170,7 +170,7 @@ def controller_reference(result: Result) -> tuple[np.ndarray, np.ndarray | None,
     config, dtype = result.config, jnp.result_type(float)
     model = build_model(config, dtype)
     params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), config.params)
-    # as `build_problem` builds it, traced once rather than run op by op (seconds)
+    # as `Simulation.from_config` builds it, traced once rather than run op by op (seconds)
     reference = jax.jit(lambda p: build_reference(config, model, p, dtype))(params)
     t = jnp.asarray(result.arrays["t"], dtype)
     joints = np.asarray(_reference_at(reference, params, t, "joints"))

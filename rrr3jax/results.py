@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rrr3jax.simulate import Trajectory
+from rrr3jax.simulation import Trajectory
 
 FORMAT = "rrr3jax-trajectory"
 FORMAT_VERSION = 1
@@ -38,14 +38,18 @@ def check_output_path(path: str | Path, force: bool) -> Path:
     return path
 
 
-def _atomic_write(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+def atomic_write(path: str | Path, write) -> None:
+    """Runs `write(tmp)` on a new file beside `path` (with its suffix), then renames it
+    over `path`: a reader never sees half a file. The file gets the mode of a new file
+    (0644 under the usual umask), not mkstemp's 0600."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
     os.close(fd)
     try:
         write(tmp)
         umask = os.umask(0)
         os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a result is an ordinary file
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -75,7 +79,7 @@ def save_npz(path: str | Path, trajectory: Trajectory, metadata: dict) -> None:
         with open(tmp, "wb") as f:
             np.savez(f, **arrays, metadata=np.array(json.dumps(meta)))
 
-    _atomic_write(path, write)
+    atomic_write(path, write)
 
 
 def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
@@ -131,4 +135,4 @@ def save_csv(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     def write(tmp):
         np.savetxt(tmp, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
 
-    _atomic_write(Path(path), write)
+    atomic_write(path, write)

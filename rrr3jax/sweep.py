@@ -1,39 +1,56 @@
-"""Batched sweeps over robot parameters, gains, initial states and references.
+"""Studies layer: batched sweeps of a `Simulation` over any of its leaves.
 
-A sweep takes one `Problem` (see `rrr3jax.problem`) and a `Batch` of values
-(`rrr3jax.batches.grid` or `samples`) for some of its leaves, addressed by dotted
-names (`rrr3jax.leaves`):
+`sweep(sim, batch, options)` simulates every element of a `Batch`
+(`rrr3jax.batches.grid` or `samples`) and keeps its response metrics. The batch
+names leaves of `sim` by their paths in the tree, written with dots
+(`rrr3jax.simulation.resolve`):
 
 - robot parameters: `geometry.<field>`, `inertia.<field>`, `gravity`
   (a `params.` prefix is accepted);
-- gains: `gains.kp`, `gains.kd`; initial state: `initial_pose`, `initial_pose_rate`;
+- gains: `gains.kp`, `gains.kd`; initial state: `initial.pose`,
+  `initial.pose_rate` (also spelled `initial_pose`, `initial_pose_rate`);
 - the reference's leaves: `reference.<field>` (e.g. `reference.pose_target`);
 - actuation: `actuation.torque_limit`, `actuation.noise_std`.
 
 A name may end in an index, `gains.kp[0]` or `geometry.base[2,1]`, to set one
 element; a scalar value given for a vector leaf broadcasts (`gains.kp` = 5 sets
-all three joints). A unique last component is enough (`kp`, `platform_mass`).
-Everything not swept keeps the problem's value. Where the geometry or a pose of
+all three joints). A unique last part is enough (`kp`, `platform_mass`).
+Everything not swept keeps the value of `sim`. Where the geometry or a pose of
 the reference is swept, the reference's joint angles (`PoseSetpoint.theta`,
-`CircleTrajectory.theta_start`) are recomputed for each element, so a joint
-controller still aims at the same pose. Other derived values are not: the link
-inertias stay those of the problem when lengths or masses are swept, and a
-swept initial state leaves the reference where the problem put it.
+`CircleTrajectory.theta_start`) are recomputed for each element
+(`rrr3jax.simulation.refresh_reference`), so a joint controller still aims at
+the same pose. Other derived values are not: the link inertias stay those of
+`sim` when lengths or masses are swept, and a swept initial state leaves the
+reference where `sim` has it. For the paper model, `reference.pose_target` and
+the joint angles are deviations from its linearization pose, as
+`Simulation.from_config` makes them.
 
-For the paper model, `reference.pose_target` and the joint angles are
-deviations from its linearization pose, as `build_problem` makes them.
+How it runs: the swept values are written into per-element NumPy copies of the
+leaves of `rrr3jax.simulation.ELEMENT_FIELDS` of `sim` on the host, so one
+compiled program, `jax.vmap` of `rollout` and `response_metrics` over every
+one of those leaves (`rrr3jax.simulation.batch_axes`), serves any choice of
+names. It is compiled once per tree structure, leaf shapes and chunk size and
+reused by later sweeps of the same shapes (a few programs are kept). The batch
+runs in chunks of that size (the last one padded by repeating its first
+element), each chunk split over the devices of a 1-D mesh (`jax.shard_map`,
+batch axis `"batch"`). With `jax.distributed` initialized the mesh spans every
+process's devices: every process runs the same loop, places only its own
+shards, and gets the metrics back replicated. Only
+`rrr3jax.metrics.ResponseMetrics` (and optionally decimated trajectory fields)
+are kept per element. `rrr3jax.sweep_store` runs a sweep into a folder that an
+interrupted run resumes.
 
-How it runs: the swept values are written into per-element copies of the
-problem's arguments on the host, so one compiled program, `vmap` of
-`rollout` and `response_metrics` over every argument leaf, serves any choice
-of names; it is compiled once per problem structure and chunk size and reused
-by later sweeps of the same shapes. The batch runs in chunks of that size (the
-last one padded by repeating its first element), each chunk split over all
-devices of a 1-D mesh (`jax.sharding.NamedSharding`, batch axis `"batch"`).
-With `jax.distributed` initialized the mesh spans every process's devices:
-every process runs the same loop, places only its own shards, and gets the
-metrics back replicated. Only `rrr3jax.metrics.ResponseMetrics` (and
-optionally decimated trajectory fields) are kept per element.
+Examples:
+  >>> import numpy as np
+  >>> from rrr3jax import robots
+  >>> from rrr3jax.batches import grid
+  >>> from rrr3jax.simulation import Simulation
+  >>> from rrr3jax.sweep import SweepOptions, sweep
+  >>> config = robots.load("canonical-1")
+  >>> sim = Simulation.from_config(config).replace(num_steps=20)
+  >>> result = sweep(sim, grid({"kp": [1.0, 2.0], "inertia.platform_mass": [0.3, 0.6]}))
+  >>> result.leaves, result.on_grid("status").tolist()
+  (('gains.kp', 'inertia.platform_mass'), [[0, 0], [0, 0]])
 """
 
 from __future__ import annotations
@@ -48,27 +65,93 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from jax.tree_util import KeyPath
 
 from rrr3jax.batches import Batch
-from rrr3jax.leaves import JOINT_LEAVES, Leaf, refresh_reference, resolve, set_leaf
 from rrr3jax.metrics import METRIC_NAMES, response_metrics
-from rrr3jax.problem import Problem
-from rrr3jax.simulate import COMPILER_OPTIONS, DEFAULT_CHUNK, Trajectory, rollout
+from rrr3jax.simulation import (
+    COMPILER_OPTIONS,
+    DEFAULT_CHUNK,
+    Leaf,
+    Simulation,
+    Trajectory,
+    batch_axes,
+    refresh_reference,
+    resolve,
+    rollout,
+)
+from rrr3jax.simulation._leaves import needs_reference_refresh
 
 WORKSPACE_FACTOR = 4
 """Peak memory of one element over the size of its saved trajectory: the scan's
 stacked states and the per-sample diagnostics are a few times the samples."""
 MAX_AUTO_CHUNK_PER_DEVICE = DEFAULT_CHUNK
 """Largest automatic chunk per device: a larger one falls out of cache and runs slower
-(see `rrr3jax.simulate.DEFAULT_CHUNK`), and smaller chunks report progress more often."""
+(see `rrr3jax.simulation.DEFAULT_CHUNK`), and smaller chunks report progress more often."""
+TRAJECTORY_FIELDS = tuple(f for f in Trajectory._fields if f != "final_state")
+"""The `Trajectory` fields a sweep can keep (`SweepOptions.keep`)."""
+_MAX_COMPILED = 8
+"""Compiled chunk programs kept for later sweeps, the most recently used."""
+_COMPILED: dict = {}  # by tree structure, leaf shapes and chunking, most recent last
 
 
-def element_bytes(problem: Problem, keep: Sequence[str] = (), keep_every: int = 1) -> int:
+@dataclasses.dataclass(frozen=True)
+class SweepOptions:
+    """How `sweep` runs and what it keeps.
+
+    Attributes:
+      chunk_size: elements per compiled call (all devices together); None: as many as
+        `memory_limit` allows, at most `MAX_AUTO_CHUNK_PER_DEVICE` per device.
+      memory_limit: bytes per device; None: `default_memory_limit`.
+      keep: `Trajectory` fields to keep per element (e.g. `("theta", "tau")`).
+      keep_every: keep every n-th saved sample of them.
+      devices: the devices of the mesh; None: `jax.devices()`, every process's.
+      skip_chunks: chunk indices not to compute (already done elsewhere).
+
+    Raises:
+      ValueError: for a chunk size, memory limit or `keep_every` below 1, an unknown
+        `keep` field, or a negative chunk index.
+    """
+
+    chunk_size: int | None = None
+    memory_limit: int | None = None
+    keep: tuple[str, ...] = ()
+    keep_every: int = 1
+    devices: tuple[Any, ...] | None = None
+    skip_chunks: tuple[int, ...] = ()
+
+    def __post_init__(self):
+        if isinstance(self.keep, str):
+            raise ValueError(f"keep must be a sequence of field names, e.g. ({self.keep!r},)")
+        set_field = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
+        set_field("keep", tuple(self.keep))
+        set_field("skip_chunks", tuple(sorted({int(c) for c in self.skip_chunks})))
+        if self.devices is not None:
+            set_field("devices", tuple(self.devices))
+        if unknown := [f for f in self.keep if f not in TRAJECTORY_FIELDS]:
+            raise ValueError(
+                f"keep: unknown fields {unknown}; choose from {', '.join(TRAJECTORY_FIELDS)}"
+            )
+        if self.keep_every < 1:
+            raise ValueError(f"keep_every must be >= 1, got {self.keep_every}")
+        if self.chunk_size is not None and self.chunk_size < 1:
+            raise ValueError(f"chunk_size must be >= 1, got {self.chunk_size}")
+        if self.memory_limit is not None and self.memory_limit < 1:
+            raise ValueError(
+                f"memory_limit must be a positive number of bytes, got {self.memory_limit}"
+            )
+        if self.skip_chunks and self.skip_chunks[0] < 0:
+            raise ValueError(f"skip_chunks: chunk indices start at 0, got {self.skip_chunks[0]}")
+        if self.devices == ():
+            raise ValueError("devices: give at least one device, or None for all of them")
+
+
+def element_bytes(sim: Simulation, keep: Sequence[str] = (), keep_every: int = 1) -> int:
     """Estimated peak memory [bytes] of one element: `WORKSPACE_FACTOR` times its saved
     trajectory (at most 3 numbers per field and sample), plus the kept samples."""
-    itemsize = np.asarray(problem.initial_pose).dtype.itemsize
-    saved = problem.num_steps // problem.save_every + 1
-    fields = len(Trajectory._fields) - 1
+    itemsize = np.dtype(jnp.result_type(sim.initial.pose)).itemsize
+    saved = sim.num_saved
+    fields = len(TRAJECTORY_FIELDS)
     kept = len(keep) * 3 * (-(-saved // keep_every))
     return int((WORKSPACE_FACTOR * saved * fields * 3 + kept) * itemsize)
 
@@ -114,7 +197,8 @@ class SweepResult:
       metrics: `{name: (size,)}` for every field of `ResponseMetrics`; NaN (status -1)
         for elements of skipped chunks.
       trajectories: `{field: (size, samples, ...)}` kept fields, every `keep_every`-th sample.
-      computed: (size,) bool, the elements computed by this call.
+      computed: (size,) bool, the elements simulated by this call (not those of
+        skipped chunks, nor those read from a folder).
       chunk_size, num_chunks, num_devices: how it ran. compile_seconds, run_seconds: times.
       traces: how often the chunk program was traced in this call: 1, or 0 where a
         program compiled for the same structure and shapes was reused.
@@ -133,6 +217,15 @@ class SweepResult:
     run_seconds: float
     traces: int
     steps_per_element: int
+
+    def with_chunks(self, chunks: Iterable[Chunk]) -> SweepResult:
+        """This result with the metrics and kept fields of other chunks written in (of an
+        earlier run of the same sweep); `computed` stays this call's."""
+        metrics = {k: v.copy() for k, v in self.metrics.items()}
+        trajectories = {k: v.copy() for k, v in self.trajectories.items()}
+        for chunk in chunks:
+            _write_chunk(metrics, trajectories, self.batch.size, chunk)
+        return dataclasses.replace(self, metrics=metrics, trajectories=trajectories)
 
     def on_grid(self, name: str) -> np.ndarray:
         """Metric `name` reshaped to the batch's shape."""
@@ -163,50 +256,6 @@ class SweepResult:
         return table | self.metrics
 
 
-class _Root(NamedTuple):
-    """A holder, so a bare array (an initial state) is set like a field."""
-
-    value: Any
-
-
-def _place(tree, sharding: NamedSharding):
-    """Global arrays from host arrays that every process holds whole: one transfer in
-    a single process, each process's own shards under `jax.distributed`."""
-    if jax.process_count() == 1:
-        return jax.device_put(tree, sharding)
-
-    def place(array):
-        array = np.asarray(array)
-        return jax.make_array_from_callback(array.shape, sharding, lambda index: array[index])
-
-    return jax.tree_util.tree_map(place, tree)
-
-
-_BATCHED = (False, False, True, True, True, True, True, True, False)
-_COMPILED: dict = {}  # compiled chunk programs by structure, most recent last
-_MAX_COMPILED = 8
-
-
-def _chunk_program(options: dict, keep: tuple[str, ...], keep_every: int, counter: list):
-    """`(arguments, refresh) -> (metrics, kept)` over a leading batch axis of the
-    batched arguments (`_BATCHED`); `refresh` () bool recomputes reference joints."""
-
-    def element(arguments, refresh):
-        counter[0] += 1
-        model, params, reference = arguments[0], arguments[2], arguments[4]
-        fresh = refresh_reference(model, params, reference)
-        reference = jax.tree_util.tree_map(lambda a, b: jnp.where(refresh, a, b), fresh, reference)
-        arguments = (*arguments[:4], reference, *arguments[5:])
-        trajectory = rollout(*arguments, **options)
-        target = jax.vmap(lambda t: reference.joints(params, t).value)(trajectory.t)
-        metrics = response_metrics(trajectory, target)._asdict()
-        kept = {field: getattr(trajectory, field)[::keep_every] for field in keep}
-        return metrics, kept
-
-    axes = tuple(0 if batched else None for batched in _BATCHED)
-    return jax.vmap(element, in_axes=(axes, None))
-
-
 class Plan(NamedTuple):
     """How a sweep will run: the resolved leaves and the chunking.
 
@@ -225,24 +274,8 @@ class Plan(NamedTuple):
     refresh: bool
 
 
-def plan(
-    problem: Problem,
-    batch: Batch,
-    *,
-    chunk_size: int | None = None,
-    memory_limit: int | None = None,
-    keep: Sequence[str] = (),
-    keep_every: int = 1,
-    devices: Sequence[Any] | None = None,
-) -> Plan:
-    """Checks a sweep before anything runs (arguments as in `sweep`) and returns how it
-    will run: the resolved leaves, the devices and the chunk size.
-
-    Raises:
-      ValueError: an unknown leaf, a value of the wrong shape, or an element too large
-        for `memory_limit`.
-    """
-    leaves = tuple(resolve(problem, name) for name in batch.names)
+def _resolved(sim: Simulation, batch: Batch) -> tuple[Leaf, ...]:
+    leaves = tuple(resolve(sim, name) for name in batch.names)
     seen = [leaf.name for leaf in leaves]
     if len(set(seen)) < len(seen):
         raise ValueError(f"a leaf is swept twice ({', '.join(seen)}); give each name once")
@@ -252,16 +285,23 @@ def plan(
                 f"{leaf.name}: each value must be a number or of shape {leaf.shape}, got "
                 f"shape {values.shape[1:]}"
             )
-    fields = [f for f in Trajectory._fields if f != "final_state"]
-    if unknown := [f for f in keep if f not in fields]:
-        raise ValueError(f"keep: unknown fields {unknown}; choose from {', '.join(fields)}")
-    if keep_every < 1:
-        raise ValueError(f"keep_every must be >= 1, got {keep_every}")
+    return leaves
 
-    devices = tuple(jax.devices() if devices is None else devices)
+
+def plan(sim: Simulation, batch: Batch, options: SweepOptions = SweepOptions()) -> Plan:
+    """Checks a sweep before anything runs (arguments as in `sweep`) and returns how it
+    will run: the resolved leaves, the devices and the chunk size.
+
+    Raises:
+      ValueError: an unknown leaf, a value of the wrong shape, or an element (or the
+        results) too large for the memory limit.
+    """
+    leaves = _resolved(sim, batch)
+    devices = tuple(jax.devices() if options.devices is None else options.devices)
     count = len(devices)
-    limit = default_memory_limit(devices) if memory_limit is None else int(memory_limit)
-    per_element = element_bytes(problem, keep, keep_every)
+    limit = default_memory_limit(devices) if options.memory_limit is None else options.memory_limit
+    limit = int(limit)
+    per_element = element_bytes(sim, options.keep, options.keep_every)
     fits = limit // per_element
     if fits < 1:
         raise ValueError(
@@ -269,17 +309,16 @@ def plan(
             f"limit of {limit / 2**20:.2f} MiB per device even at chunk size 1; shorten the "
             "duration, raise save_every, keep fewer trajectory fields or raise memory_limit"
         )
-    kept = element_bytes(problem, keep, keep_every) - element_bytes(problem)
+    kept = per_element - element_bytes(sim)
     held = batch.size * (8 * len(METRIC_NAMES) + kept)
     if held > 4 * limit * count:
         raise ValueError(
             f"the results of {batch.size} elements need about {held / 2**30:.1f} GiB; keep "
             "fewer trajectory fields, raise keep_every or split the sweep"
         )
+    chunk_size = options.chunk_size
     if chunk_size is None:
         chunk_size = min(batch.size, count * min(fits, MAX_AUTO_CHUNK_PER_DEVICE))
-    elif chunk_size < 1:
-        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
     elif -(-chunk_size // count) > fits:
         raise ValueError(
             f"chunk_size {chunk_size} needs about {per_element * chunk_size / count / 2**20:.0f}"
@@ -287,103 +326,134 @@ def plan(
             f"chunk_size <= {fits * count}"
         )
     chunk_size = min(chunk_size, batch.size)
-    names = [leaf.name.split("[")[0] for leaf in leaves]
-    refresh = not JOINT_LEAVES & set(names) and any(
-        name.startswith(("geometry.", "reference.")) for name in names
-    )
     return Plan(
         leaves=leaves,
         devices=devices,
         chunk_size=chunk_size,
         padded=-(-chunk_size // count) * count,
         num_chunks=-(-batch.size // chunk_size),
-        refresh=refresh,
+        refresh=needs_reference_refresh(leaf.name for leaf in leaves),
     )
 
 
+def _place(tree, shardings):
+    """Global arrays from host arrays that every process holds whole: one transfer in
+    a single process, each process's own shards under `jax.distributed`."""
+    if jax.process_count() == 1:
+        return jax.device_put(tree, shardings)
+
+    def place(array, sharding):
+        array = np.asarray(array)
+        return jax.make_array_from_callback(array.shape, sharding, lambda index: array[index])
+
+    return jax.tree_util.tree_map(place, tree, shardings)
+
+
+def _per_axis(axes: Simulation, batched, shared):
+    """`axes` (0 or None a leaf, see `batch_axes`) with `batched` for 0, `shared` for None."""
+    return jax.tree_util.tree_map(
+        lambda axis: shared if axis is None else batched, axes, is_leaf=lambda x: x is None
+    )
+
+
+def _element_program(axes: Simulation, keep: tuple[str, ...], keep_every: int, counter: list):
+    """`(sims, refresh) -> (metrics, kept)`, vmapped over the leaves of `sims` that `axes`
+    batches; `refresh` () bool recomputes the reference's joint angles."""
+
+    def element(sim: Simulation, refresh):
+        counter[0] += 1
+        fresh = refresh_reference(sim)
+        reference = jax.tree_util.tree_map(
+            lambda a, b: jnp.where(refresh, a, b), fresh, sim.reference
+        )
+        sim = sim.replace(reference=reference)
+        trajectory = rollout(sim)
+        target = jax.vmap(lambda t: reference.joints(sim.params, t).value)(trajectory.t)
+        metrics = response_metrics(trajectory, target)._asdict()
+        kept = {field: getattr(trajectory, field)[::keep_every] for field in keep}
+        return metrics, kept
+
+    return jax.vmap(element, in_axes=(axes, None))
+
+
+def _host_copies(nominal: Simulation, axes: Simulation, padded: int, leaves, rows) -> Simulation:
+    """`nominal` (NumPy leaves) with a leading axis `padded` on every batched leaf and the
+    swept rows (n <= padded each, padded by repeating the first) written at their paths."""
+    updates: dict[KeyPath, list] = {}
+    for leaf, row in zip(leaves, rows, strict=True):
+        row = np.concatenate([row, np.repeat(row[:1], padded - len(row), 0)]).astype(leaf.dtype)
+        updates.setdefault(leaf.path, []).append((leaf.index, row))
+
+    def copy(path, value, axis):
+        if axis is None:
+            return value
+        batched = np.broadcast_to(value, (padded, *value.shape))
+        if path not in updates:
+            return batched
+        batched = batched.copy()
+        for index, row in updates[path]:
+            part_ndim = batched.ndim - 1 - len(index)  # a scalar row broadcasts over the part
+            batched[(slice(None), *index)] = row.reshape(
+                len(row), *(1,) * (part_ndim + 1 - row.ndim), *row.shape[1:]
+            )
+        return batched
+
+    return jax.tree_util.tree_map_with_path(copy, nominal, axes)
+
+
+def _compiled(key, build):
+    """The compiled program of `key`, built by `build()` unless one is kept."""
+    compiled = _COMPILED.pop(key, None)
+    if compiled is None:
+        compiled = build()
+    _COMPILED[key] = compiled
+    while len(_COMPILED) > _MAX_COMPILED:
+        _COMPILED.pop(next(iter(_COMPILED)))
+    return compiled
+
+
 def sweep(
-    problem: Problem,
+    sim: Simulation,
     batch: Batch,
+    options: SweepOptions = SweepOptions(),
     *,
-    chunk_size: int | None = None,
-    memory_limit: int | None = None,
-    keep: Sequence[str] = (),
-    keep_every: int = 1,
-    devices: Sequence[Any] | None = None,
-    skip_chunks: Iterable[int] = (),
     on_chunk: Callable[[Chunk], None] | None = None,
 ) -> SweepResult:
     """Simulates every element of `batch` and returns its response metrics.
 
     Args:
-      problem: the nominal problem; its unswept leaves are shared by all elements.
+      sim: the nominal simulation; its unswept leaves are shared by all elements.
       batch: from `grid` or `samples`; names as in the module docstring.
-      chunk_size: elements per compiled call (all devices together); default: as
-        many as `memory_limit` allows, at most `MAX_AUTO_CHUNK_PER_DEVICE` per device.
-      memory_limit: bytes per device (default `default_memory_limit`).
-      keep: `Trajectory` fields to keep per element (e.g. `("theta", "tau")`).
-      keep_every: keep every n-th saved sample of them.
-      devices: the devices of the mesh (default: `jax.devices()`, every process's).
-      skip_chunks: chunk indices not to compute (already done, for resuming).
+      options: chunking, memory, devices and what to keep (`SweepOptions`).
       on_chunk: called on the host with each finished `Chunk`, in order (to save it, or
         to show progress); None for none. `sweep` prints nothing itself.
 
     Raises:
-      ValueError: unknown names, values of the wrong shape, bad options, or an
-        element too large for `memory_limit` (see `plan`).
+      ValueError: unknown names, values of the wrong shape, or an element too large for
+        the memory limit (see `plan`).
     """
-    setup = plan(
-        problem,
-        batch,
-        chunk_size=chunk_size,
-        memory_limit=memory_limit,
-        keep=keep,
-        keep_every=keep_every,
-        devices=devices,
-    )
-    leaves, devices, chunk_size, padded = (
-        setup.leaves,
-        setup.devices,
-        setup.chunk_size,
-        setup.padded,
-    )
-    num_chunks, refresh = setup.num_chunks, setup.refresh
-    skip = set(skip_chunks)
-    todo = [c for c in range(num_chunks) if c not in skip]
-    mesh = Mesh(np.asarray(devices), ("batch",))
+    setup = plan(sim, batch, options)
+    keep, keep_every, padded = options.keep, options.keep_every, setup.padded
+    todo = sorted(set(range(setup.num_chunks)) - set(options.skip_chunks))
+    mesh = Mesh(np.asarray(setup.devices), ("batch",))
     split = NamedSharding(mesh, PartitionSpec("batch"))
     replicated = NamedSharding(mesh, PartitionSpec())
-    nominal = jax.tree_util.tree_map(lambda x: np.asarray(jnp.asarray(x)), problem.arguments())
+    nominal = jax.tree_util.tree_map(lambda x: np.asarray(jnp.asarray(x)), sim)
+    axes = batch_axes(sim)
+    shardings = _per_axis(axes, split, replicated)
 
-    def chunk_arguments(c):
-        start, stop = c * chunk_size, min((c + 1) * chunk_size, batch.size)
-        fill = padded - (stop - start)  # repeat the first row: valid values, same shape
-        groups = [
-            jax.tree_util.tree_map(lambda x: np.broadcast_to(x, (padded, *x.shape)), group)
-            if batched
-            else group
-            for group, batched in zip(nominal, _BATCHED, strict=True)
-        ]
-        rows = batch.rows(start, stop)
-        for leaf, row in zip(leaves, rows, strict=True):
-            row = np.concatenate([row, np.repeat(row[:1], fill, 0)]).astype(leaf.dtype)
-            root = _Root(groups[leaf.argument])
-            groups[leaf.argument] = set_leaf(root, ("value", *leaf.path), leaf, row).value
-        placed = tuple(
-            _place(group, split if b else replicated)
-            for group, b in zip(groups, _BATCHED, strict=True)
-        )
-        return start, stop, placed
+    def chunk_sims(c):
+        start, stop = c * setup.chunk_size, min((c + 1) * setup.chunk_size, batch.size)
+        copies = _host_copies(nominal, axes, padded, setup.leaves, batch.rows(start, stop))
+        return start, stop, _place(copies, shardings)
 
-    options = problem.options()
     key = (
         jax.tree_util.tree_structure(nominal),
         tuple((x.shape, x.dtype.str) for x in jax.tree_util.tree_leaves(nominal)),
-        tuple(sorted(options.items())),
-        tuple(keep),
+        keep,
         keep_every,
         padded,
-        tuple(d.id for d in devices),
+        tuple(d.id for d in setup.devices),
         jax.process_count(),
     )
     size = batch.size
@@ -394,54 +464,45 @@ def sweep(
     compile_seconds = run_seconds = 0.0
     counter = [0]
     if todo:
-        flag = _place(np.asarray(refresh), replicated)
-        first = chunk_arguments(todo[0])[2]
-        begin = time.perf_counter()
-        if (compiled := _COMPILED.pop(key, None)) is None:
+        flag = _place(np.asarray(setup.refresh), replicated)
+
+        def build():
             batched = PartitionSpec("batch")
             per_device = jax.shard_map(  # each device runs its share, as in simulate_batch
-                _chunk_program(options, tuple(keep), keep_every, counter),
+                _element_program(axes, keep, keep_every, counter),
                 mesh=mesh,
-                in_specs=(
-                    tuple(batched if b else PartitionSpec() for b in _BATCHED),
-                    PartitionSpec(),
-                ),
+                in_specs=(_per_axis(axes, batched, PartitionSpec()), PartitionSpec()),
                 out_specs=batched,
                 check_vma=False,  # elements are independent; scan carries start unvarying
             )
             program = jax.jit(
                 per_device,
-                in_shardings=(tuple(split if b else replicated for b in _BATCHED), replicated),
+                in_shardings=(shardings, replicated),
                 out_shardings=replicated if jax.process_count() > 1 else split,
                 compiler_options=COMPILER_OPTIONS,
             )
-            compiled = program.lower(first, flag).compile()
-        _COMPILED[key] = compiled
-        while len(_COMPILED) > _MAX_COMPILED:
-            _COMPILED.pop(next(iter(_COMPILED)))
+            return program.lower(chunk_sims(todo[0])[2], flag).compile()
+
+        begin = time.perf_counter()
+        compiled = _compiled(key, build)
         compile_seconds = time.perf_counter() - begin
 
         def finish(c, start, stop, result, began):
             values, kept = jax.tree_util.tree_map(
                 lambda x: x[: stop - start], jax.device_get(result)
             )
-            for name, value in values.items():
-                metrics[name][start:stop] = value
-            for name, value in kept.items():
-                if name not in trajectories:
-                    fill = np.nan if np.issubdtype(value.dtype, np.floating) else -1
-                    trajectories[name] = np.full((size, *value.shape[1:]), fill, value.dtype)
-                trajectories[name][start:stop] = value
+            chunk = Chunk(c, start, stop, values, kept, time.perf_counter() - began)
+            _write_chunk(metrics, trajectories, size, chunk)
             computed[start:stop] = True
             if on_chunk is not None:
-                on_chunk(Chunk(c, start, stop, values, kept, time.perf_counter() - began))
+                on_chunk(chunk)
 
         begin = time.perf_counter()
         pending = None
         for c in todo:  # dispatch the next chunk before reading back the last one
             began = time.perf_counter()
-            start, stop, arguments = chunk_arguments(c)
-            result = compiled(arguments, flag)
+            start, stop, sims = chunk_sims(c)
+            result = compiled(sims, flag)
             if pending is not None:
                 finish(*pending)
             pending = (c, start, stop, result, began)
@@ -449,15 +510,27 @@ def sweep(
         run_seconds = time.perf_counter() - begin
     return SweepResult(
         batch=batch,
-        leaves=tuple(leaf.name for leaf in leaves),
+        leaves=tuple(leaf.name for leaf in setup.leaves),
         metrics=metrics,
         trajectories=trajectories,
         computed=computed,
-        chunk_size=chunk_size,
-        num_chunks=num_chunks,
-        num_devices=len(devices),
+        chunk_size=setup.chunk_size,
+        num_chunks=setup.num_chunks,
+        num_devices=len(setup.devices),
         compile_seconds=compile_seconds,
         run_seconds=run_seconds,
         traces=counter[0],
-        steps_per_element=problem.num_steps,
+        steps_per_element=sim.num_steps,
     )
+
+
+def _write_chunk(metrics: dict, trajectories: dict, size: int, chunk: Chunk) -> None:
+    """Writes a chunk's results into the (size, ...) arrays of a result, in place; a kept
+    field seen first is made, NaN (or -1 for integers) where no chunk has written."""
+    for name, value in chunk.metrics.items():
+        metrics[name][chunk.start : chunk.stop] = value
+    for name, value in chunk.trajectories.items():
+        if name not in trajectories:
+            fill = np.nan if np.issubdtype(value.dtype, np.floating) else -1
+            trajectories[name] = np.full((size, *value.shape[1:]), fill, value.dtype)
+        trajectories[name][chunk.start : chunk.stop] = value

@@ -19,10 +19,9 @@ from rrr3jax.cli import animate as animate_cli
 from rrr3jax.cli import main
 from rrr3jax.config import config_from_dict, config_to_dict, load_config
 from rrr3jax.kinematics import inverse_kinematics, joint_positions
-from rrr3jax.problem import build_problem
 from rrr3jax.report import load_result
 from rrr3jax.results import save_npz, trajectory_arrays
-from rrr3jax.simulate import Trajectory
+from rrr3jax.simulation import Simulation, Trajectory, simulate
 
 TOL = 1e-12  # drawn coordinates are the kinematics copied into artists [m]
 
@@ -49,8 +48,8 @@ def simulated(tmp_path_factory):
     """canonical-1 falling for 0.05 s (51 samples), as `rrr3jax simulate` saves it."""
     data = _config_dict()
     data["simulation"] = dict(duration=0.05, dt=0.001, integrator="rk4", save_every=1)
-    problem = build_problem(config_from_dict(data), jnp.float64)
-    arrays = trajectory_arrays(jax.block_until_ready(problem.run()))
+    sim = Simulation.from_config(config_from_dict(data), jnp.float64)
+    arrays = trajectory_arrays(jax.block_until_ready(simulate(sim)))
     path = tmp_path_factory.mktemp("animate") / "fall.npz"
     _save(path, arrays, data)
     return path, arrays, data

@@ -21,8 +21,8 @@ from helpers import PNG, canonical_path
 
 from rrr3jax import cli
 from rrr3jax.config import load_config
-from rrr3jax.problem import build_problem
 from rrr3jax.results import load_npz
+from rrr3jax.simulation import Simulation, simulate
 
 CANONICAL = canonical_path().read_text()
 CONTROLLER = 'kind = "none"                     # zero torque: the robot falls under gravity'
@@ -146,7 +146,7 @@ def test_simulate_writes_npz_csv_and_plots(tmp_path, capsys):
     np.testing.assert_allclose(arrays["t"], np.arange(51) * 1e-3, rtol=1e-12)
     assert meta["status"] == 0 and meta["model"] == "full" and meta["dtype"] == "float64"
     assert meta["config"]["controller"]["kind"] == "pd"
-    direct = build_problem(load_config(config)).run()
+    direct = simulate(Simulation.from_config(load_config(config)))
     for name in ("theta", "theta_rate", "pose", "pose_rate", "tau", "energy", "status"):
         np.testing.assert_array_equal(arrays[name], np.asarray(getattr(direct, name)), err_msg=name)
     header = out_csv.read_text().splitlines()[0].split(",")

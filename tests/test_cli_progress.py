@@ -23,8 +23,8 @@ from rrr3jax.cli.progress import note, progress_bar, write_above
 from rrr3jax.config import load_config
 from rrr3jax.identify import read_measurements, write_measurements
 from rrr3jax.losses import Loss
-from rrr3jax.problem import build_problem
-from rrr3jax.tune import tune
+from rrr3jax.simulation import Simulation
+from rrr3jax.tune import TuneOptions, format_iteration, tune
 
 DATA = Path(__file__).parent / "data"
 
@@ -125,26 +125,20 @@ def test_tune_draws_a_bar_and_the_tuner_prints_nothing(config_path, tmp_path, te
     assert "tune" in shown and "2/2" in shown and "loss" in shown
     assert "tuning kp, kd of" in shown  # the note of what is tuned
     out = capsys.readouterr().out
-    assert "iter " not in out  # the per-iteration lines of the library's `log`
+    assert "iter " not in out  # no per-iteration lines (`format_iteration`)
     assert "tuned kp" in out and "result.json" in out
 
     # The library: silent, each iteration to the callback (the command's loss, so the
     # compiled step is the command's).
     settings = json.loads((tmp_path / "out" / "result.json").read_text())["loss_settings"]
     loss = Loss(ise=1.0, status=10.0, error_scale=settings["error_scale"])
-    problem = build_problem(load_config(config_path))
-    calls, lines = [], []
-    result = tune(
-        problem,
-        loss,
-        optimizer="adam",
-        iterations=2,
-        callback=lambda iteration, value: calls.append((iteration, value)),
-        log=lines.append,
-    )
-    assert calls == [(r["iteration"], r["loss"]) for r in result.history] and len(calls) == 2
-    assert len(lines) == 2 and lines[0].startswith("iter    0")
-    tune(problem, loss, optimizer="adam", iterations=1)
+    sim = Simulation.from_config(load_config(config_path))
+    records = []
+    adam = TuneOptions(optimizer="adam", iterations=2)
+    result = tune(sim, loss, options=adam, callback=records.append)
+    assert records == result.history and len(records) == 2
+    assert format_iteration(records[0]).startswith("iter    0")
+    tune(sim, loss, options=TuneOptions(optimizer="adam", iterations=1))
     assert capsys.readouterr().out == "" and terminal.getvalue() == shown
 
 

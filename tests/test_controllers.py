@@ -36,7 +36,7 @@ from rrr3jax.dynamics.constrained import ConstrainedModel
 from rrr3jax.dynamics.paper import PaperModel
 from rrr3jax.dynamics.task import TaskModel
 from rrr3jax.kinematics import inverse_kinematics
-from rrr3jax.simulate import Actuation, ideal_actuation, simulate
+from rrr3jax.simulation import Actuation, InitialState, Simulation, ideal_actuation, simulate
 
 POSE = np.array([0.72, 0.45, 0.08])  # a regular pose away from home [m, m, rad]
 TWIST = np.array([0.05, -0.03, 0.2])  # [m/s, m/s, rad/s]
@@ -404,19 +404,19 @@ def sampled_run(gains, target, actuation) -> dict:
     """The paper model (eq. 31) with the PD held over each step (`control="sampled"`); one
     compilation serves every call."""
     model, params, pose0, _ = _paper_setup()
-    trajectory = simulate(
+    sim = Simulation(
         model,
         PD(),
         params,
         gains,
         JointSetpoint(jnp.asarray(target)),
-        pose0,
-        jnp.zeros(3),
+        InitialState(pose0, jnp.zeros(3)),
         actuation,
-        DT,
+        jnp.asarray(DT),
         num_steps=SAMPLED_STEPS,
         control="sampled",
     )
+    trajectory = simulate(sim)
     return {k: np.asarray(v) for k, v in trajectory._asdict().items() if k != "final_state"}
 
 

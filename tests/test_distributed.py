@@ -25,9 +25,8 @@ import pytest
 
 from rrr3jax.batches import grid
 from rrr3jax.config import config_from_dict
-from rrr3jax.problem import build_problem
-from rrr3jax.simulate import simulate_batch
-from rrr3jax.sweep import sweep
+from rrr3jax.simulation import Simulation, simulate_batch
+from rrr3jax.sweep import SweepOptions, sweep
 
 GRID = {"gains.kp": [20.0, 50.0, 100.0], "gains.kd[1]": [0.5, 2.0]}
 CHUNK = 3
@@ -45,20 +44,17 @@ if port != "-":
     )
 import numpy as np
 from rrr3jax.config import config_from_dict
-from rrr3jax.problem import build_problem
+from rrr3jax.simulation import Simulation
 from rrr3jax.batches import grid
-from rrr3jax.sweep import sweep
+from rrr3jax.sweep import SweepOptions, sweep
 spec = json.load(open(config_file))
-problem = build_problem(config_from_dict(spec["config"]))
-result = sweep(problem, grid(spec["grid"]), chunk_size=spec["chunk"])
+sim = Simulation.from_config(config_from_dict(spec["config"]))
+result = sweep(sim, grid(spec["grid"]), SweepOptions(chunk_size=spec["chunk"]))
 extra = {}
 if port == "-":  # simulate_batch over a mesh of every device: 3 robots padded to 4
-    from rrr3jax.simulate import batch_mesh, simulate_batch
-    model, controller, *leaves, dt = problem.arguments()
-    leaves = jax.tree_util.tree_map(lambda x: np.stack([x] * 3), leaves)
-    leaves[1] = leaves[1]._replace(kp=leaves[1].kp * np.array([[1.0], [2.0], [3.0]]))
-    trajectory = simulate_batch(model, controller, *leaves, dt, mesh=batch_mesh(),
-                                chunk_size=1, **problem.options())
+    from rrr3jax.simulation import batch_mesh, simulate_batch
+    kp = np.asarray(sim.gains.kp) * np.array([[1.0], [2.0], [3.0]])
+    trajectory = simulate_batch(sim, {"gains.kp": kp}, mesh=batch_mesh(), chunk_size=1)
     extra["batch_theta"] = np.asarray(trajectory.theta)
 np.savez(out, devices=result.num_devices, processes=jax.process_count(),
          local=len(jax.local_devices()), **result.metrics, **extra)
@@ -118,8 +114,8 @@ def runs(tmp_path_factory):
         "process_0": launch(tmp, "process_0", "0", port),
         "process_1": launch(tmp, "process_1", "1", port),
     }
-    problem = build_problem(config_from_dict(config_data()), jnp.float64)
-    local = sweep(problem, grid(GRID), chunk_size=CHUNK, devices=jax.devices()[:1])
+    sim = Simulation.from_config(config_from_dict(config_data()), jnp.float64)
+    local = sweep(sim, grid(GRID), SweepOptions(chunk_size=CHUNK, devices=jax.devices()[:1]))
     results = {}
     for name, (process, out) in started.items():
         wait(process)
@@ -147,11 +143,9 @@ def test_simulate_batch_over_two_host_devices_matches_one(runs):
     """`simulate_batch(mesh=batch_mesh())` on 2 devices (3 robots padded to 4, chunks of
     1 per device) against the same batch on this process's one device (1e-12)."""
     _, results = runs
-    problem = build_problem(config_from_dict(config_data()), jnp.float64)
-    model, controller, *leaves, dt = problem.arguments()
-    leaves = jax.tree_util.tree_map(lambda x: np.stack([x] * 3), leaves)
-    leaves[1] = leaves[1]._replace(kp=leaves[1].kp * np.array([[1.0], [2.0], [3.0]]))
-    local = simulate_batch(model, controller, *leaves, dt, **problem.options())
+    sim = Simulation.from_config(config_from_dict(config_data()), jnp.float64)
+    kp = np.asarray(sim.gains.kp) * np.array([[1.0], [2.0], [3.0]])  # (3 robots, 3 joints)
+    local = simulate_batch(sim, {"gains.kp": kp})
     remote = results["two_devices"]["batch_theta"]
     assert remote.shape == local.theta.shape and not np.allclose(remote[0], remote[2])
     np.testing.assert_allclose(remote, local.theta, rtol=0, atol=1e-12)

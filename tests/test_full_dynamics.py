@@ -39,7 +39,7 @@ from test_gradients import DT as PD_DT
 from test_gradients import HELD_GAINS as PD_GAINS
 from test_gradients import NUM_STEPS as PD_STEPS
 from test_gradients import TARGET_STEP as PD_STEP
-from test_gradients import home_theta, pd_arguments
+from test_gradients import home_theta, pd_simulation
 
 from rrr3jax.cli import main
 from rrr3jax.controllers import Gains, JointSetpoint, OpenLoop
@@ -51,7 +51,7 @@ from rrr3jax.kinematics.jacobians import jacobian_q_diagonal, jacobian_x
 from rrr3jax.params import make_params
 from rrr3jax.phase import Phase
 from rrr3jax.results import load_npz
-from rrr3jax.simulate import ideal_actuation, simulate
+from rrr3jax.simulation import InitialState, Simulation, ideal_actuation, simulate
 
 DT = 1e-4  # [s] RK4 step of every simulation here but the CLI's (its config says 1e-3)
 SAVE_EVERY = 100  # samples every 0.01 s
@@ -104,19 +104,19 @@ def _open_loop_runs(model, num_steps):
     zero = _zeros()
     runs = {}
     for name, (case_params, case_torques) in cases.items():
-        trajectory = simulate(
+        sim = Simulation(
             model,
             OpenLoop(times, case_torques),
             case_params,
             Gains(zero, zero),
             JointSetpoint(zero),
-            home_pose(),
-            zero,
+            InitialState(home_pose(), zero),
             ideal_actuation(),
-            DT,
+            jnp.asarray(DT),
             num_steps=num_steps,
             save_every=SAVE_EVERY,
         )
+        trajectory = simulate(sim)
         runs[name] = jax.tree_util.tree_map(np.asarray, trajectory)
     return runs
 
@@ -136,7 +136,7 @@ def pd_run():
     """PD from home to a step target, 0.45 s at dt = 1e-3 s (`test_gradients`' compile)."""
     gains = Gains(*(jnp.asarray(g) for g in PD_GAINS))
     target = jnp.asarray(home_theta() + PD_STEP)
-    trajectory = simulate(*pd_arguments(canonical_params(), gains, target), num_steps=PD_STEPS)
+    trajectory = simulate(pd_simulation(canonical_params(), gains, target))
     return jax.tree_util.tree_map(np.asarray, trajectory)
 
 

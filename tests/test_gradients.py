@@ -9,9 +9,8 @@ constrained model (RK4, dt = 1e-3 s) under the paper's PD law, in two cases:
   0.45 s.
 
 Gradients with respect to every inertia leaf and both gains come from one compiled
-`jax.grad`; the finite differences from the jitted `simulate`, called with the
-arguments `tests/test_full_dynamics.py` uses for its PD case (one compile for both
-modules when they run in one process).
+`jax.grad`; the finite differences from the jitted `simulate` of `pd_simulation`, the
+simulation `tests/test_full_dynamics.py` runs for its PD case.
 """
 
 from __future__ import annotations
@@ -25,7 +24,7 @@ from helpers import canonical_params, home_pose
 from rrr3jax.controllers import PD, Gains, JointSetpoint
 from rrr3jax.dynamics.base import OK
 from rrr3jax.dynamics.constrained import ConstrainedModel
-from rrr3jax.simulate import ideal_actuation, rollout, simulate
+from rrr3jax.simulation import InitialState, Simulation, ideal_actuation, rollout, simulate
 
 DT = 1e-3  # [s]
 NUM_STEPS = 450  # 0.45 s: through both singularities of the free fall
@@ -50,20 +49,19 @@ LEAVES = (
 )
 
 
-def pd_arguments(params, gains, target):
-    """Positional arguments of `simulate` for PD from home at rest (shared with
-    `test_full_dynamics.py`; keep the two in step)."""
-    zero = jnp.zeros(3, jnp.float64)
-    return (
+def pd_simulation(params, gains, target) -> Simulation:
+    """PD from home at rest to the joint angles `target` (3,) [rad], `NUM_STEPS` of RK4
+    (shared with `test_full_dynamics.py`)."""
+    return Simulation(
         ConstrainedModel(),
         PD(),
         params,
         gains,
         JointSetpoint(target),
-        home_pose(),
-        zero,
+        InitialState(home_pose(), jnp.zeros(3, jnp.float64)),
         ideal_actuation(),
-        DT,
+        jnp.asarray(DT, jnp.float64),
+        num_steps=NUM_STEPS,
     )
 
 
@@ -92,8 +90,7 @@ def _loss_of(theta, samples):
 
 
 def _traced_loss(inertia, gains, target, samples):
-    args = pd_arguments(_with_inertia(inertia), gains, target)
-    theta = rollout(*args, num_steps=NUM_STEPS).theta
+    theta = rollout(pd_simulation(_with_inertia(inertia), gains, target)).theta
     weights = (jnp.arange(theta.shape[0]) < samples).astype(theta.dtype)
     return jnp.sum(weights[:, None] * theta**2)
 
@@ -102,9 +99,9 @@ _value_and_grad = jax.jit(jax.value_and_grad(_traced_loss, argnums=(0, 1)))
 
 
 def _loss(inertia, gains, samples):
-    """The loss from the jitted `simulate` (the same compile as test_full_dynamics)."""
+    """The loss from the jitted `simulate` of `pd_simulation`."""
     target = jnp.asarray(home_theta() + TARGET_STEP)
-    trajectory = simulate(*pd_arguments(_with_inertia(inertia), gains, target), num_steps=NUM_STEPS)
+    trajectory = simulate(pd_simulation(_with_inertia(inertia), gains, target))
     return float(_loss_of(trajectory.theta, samples))
 
 
@@ -134,9 +131,7 @@ def _central_differences(f, x):
 
 def test_free_fall_crosses_the_singularities():
     target = jnp.asarray(home_theta() + TARGET_STEP)
-    run = simulate(
-        *pd_arguments(canonical_params(), _gains("free fall"), target), num_steps=NUM_STEPS
-    )
+    run = simulate(pd_simulation(canonical_params(), _gains("free fall"), target))
     modes, sign = np.asarray(run.working_modes), np.asarray(run.assembly_sign)
     assert np.all(np.asarray(run.status) == OK)
     # a sign change: the trajectory passes through the singularity between two samples

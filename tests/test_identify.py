@@ -9,10 +9,11 @@ formulas; the estimators see only the CSV.
 
 from __future__ import annotations
 
+import functools
+import re
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import canonical_path
@@ -21,6 +22,8 @@ from rrr3jax.cli import main
 from rrr3jax.config import load_config
 from rrr3jax.dynamics.base import Observation
 from rrr3jax.identify import (
+    DataError,
+    IdentifyOptions,
     Measurements,
     Noise,
     identify,
@@ -32,7 +35,8 @@ from rrr3jax.identify import (
 )
 from rrr3jax.identify.equation_error import torques
 from rrr3jax.identify.least_squares import least_squares, regressor_of
-from rrr3jax.identify.study import noise_study
+from rrr3jax.identify.study import STUDY_OPTIONS, noise_study
+from rrr3jax.simulation import Simulation, simulate
 
 DATA = Path(__file__).parent / "data"
 REFERENCE_CSV = DATA / "identify_reference.csv"
@@ -41,6 +45,12 @@ REFERENCE_CSV = DATA / "identify_reference.csv"
 @pytest.fixture(scope="module")
 def prior():
     return load_config(canonical_path())
+
+
+@functools.cache
+def prior_sim() -> Simulation:
+    """canonical-1, the prior of every estimate (shared, so compiled functions are too)."""
+    return Simulation.from_config(load_config(canonical_path()))
 
 
 @pytest.fixture(scope="module")
@@ -57,11 +67,9 @@ N = 301  # samples every test uses, so that compiled functions are shared
 
 
 @pytest.fixture(scope="module")
-def samples(prior, measured):
-    from rrr3jax.problem import build_model
-
-    model = build_model(prior, jnp.float64)
-    return model, prepare(model, prior.params, _short(measured, N), prior.initial_pose)
+def samples(measured):
+    sim = prior_sim()
+    return sim.model, prepare(sim.model, sim.params, _short(measured, N), sim.initial.pose)
 
 
 def _short(data: Measurements, n: int = N, drop_acceleration=False) -> Measurements:
@@ -109,12 +117,11 @@ def test_least_squares_recovers_base_parameters_and_rank(samples, truth):
     assert report.expressions[-4] == "platform_inertia - 0.12 platform_mass"
 
 
-def test_equation_error_recovers_base_parameters_and_agrees_with_least_squares(
-    prior, measured, truth
-):
+def test_equation_error_recovers_base_parameters_and_agrees_with_least_squares(measured, truth):
     # accelerations from a quintic spline of the measured rates, not from the CSV
     data = _short(measured, drop_acceleration=True)
-    result = identify(prior, data, estimators=("least_squares", "equation_error"))
+    options = IdentifyOptions(estimators=("least_squares", "equation_error"))
+    result = identify(prior_sim(), data, options)
     true_base = result.base_of(truth)
     ee, ls = result.estimates["equation_error"], result.estimates["least_squares"]
     assert _relative(ee.base, true_base) < 1e-4
@@ -127,9 +134,10 @@ def test_equation_error_recovers_base_parameters_and_agrees_with_least_squares(
     np.testing.assert_allclose(ee.base_standard_errors, ls.base_standard_errors, rtol=0.05)
 
 
-def test_output_error_recovers_base_parameters(prior, measured, truth):
+def test_output_error_recovers_base_parameters(measured, truth):
     data = _short(measured, drop_acceleration=True)
-    result = identify(prior, data, estimators=("equation_error", "output_error"))
+    options = IdentifyOptions(estimators=("equation_error", "output_error"))
+    result = identify(prior_sim(), data, options)
     true_base = result.base_of(truth)
     oe = result.estimates["output_error"]
     assert _relative(oe.base, true_base) < 1e-4
@@ -139,20 +147,23 @@ def test_output_error_recovers_base_parameters(prior, measured, truth):
     np.testing.assert_allclose(simulated, measured.theta[: simulated.shape[0]], atol=1e-7)
 
 
-def test_unidentifiable_free_parameters_are_refused(prior, measured):
+def test_unidentifiable_free_parameters_are_refused(measured):
     data = _short(measured, drop_acceleration=True)
+    options = IdentifyOptions(
+        estimators=("equation_error",),
+        free=("rotor", "proximal_inertia", "distal_mass", "distal_inertia", "joint_damping"),
+    )
     with pytest.raises(ValueError, match="rotor_1.*proximal_inertia_1|proximal_inertia_1.*rotor_1"):
-        identify(
-            prior, data, estimators=("equation_error",),
-            free=("rotor", "proximal_inertia", "distal_mass", "distal_inertia", "joint_damping"),
-        )  # fmt: skip
+        identify(prior_sim(), data, options)
 
 
-def test_fisher_intervals_cover_the_truth(prior, measured, truth):
+def test_fisher_intervals_cover_the_truth(measured, truth):
     # torque noise only: the linear model is exact, so the intervals should be too
-    study = noise_study(
-        prior, _short(measured), truth, Noise(tau=0.02), 12, seed=3, estimators=("least_squares",)
-    )["least_squares"]
+    options = STUDY_OPTIONS.replace(estimators=("least_squares",))
+    studies = noise_study(
+        prior_sim(), _short(measured), truth, Noise(tau=0.02), 12, options, seed=3
+    )
+    study = studies["least_squares"]
     z = study.z_scores  # (12 datasets, 16 base parameters)
     assert 0.85 <= study.coverage(2.0) <= 1.0
     assert np.max(np.abs(z)) < 4.5
@@ -199,18 +210,29 @@ def test_bad_csv_names_row_and_column(tmp_path, good_rows, edit, message):
     assert "\n" not in str(error.value)
 
 
-def test_unreachable_joint_angles_name_the_row(tmp_path, prior, good_rows):
+def test_unreachable_joint_angles_name_the_row(tmp_path, good_rows):
     rows = [list(r) for r in good_rows]
     rows[6][1:4] = ["0.0", "0.0", "0.0"]  # all proximal links along +x: no pose closes them
     path = _write(tmp_path / "far.csv", HEADER, rows)
     data = read_measurements(path)
-    from rrr3jax.problem import build_model
+    sim = prior_sim()
+    with pytest.raises(DataError) as error:
+        prepare(sim.model, sim.params, data, sim.initial.pose)
+    # in arrays the sample is named by its index; for the file, by its CSV row
+    assert str(error.value).startswith("<arrays>: sample 6, columns theta1-theta3: no pose")
+    located = str(error.value.at(str(path), csv_rows=True))
+    assert re.search(r"row 8, columns theta1-theta3: no pose", located)
+    assert located.startswith(f"{path}: row 8,") and "\n" not in located
 
-    with pytest.raises(ValueError, match=r"row 8, columns theta1-theta3: no pose"):
-        prepare(
-            build_model(prior, jnp.float64), prior.params, data, prior.initial_pose,
-            source=str(path), csv_rows=True,
-        )  # fmt: skip
+
+def test_cli_names_the_csv_row_of_a_problem_found_by_the_estimator(tmp_path, good_rows, capsys):
+    rows = [list(r) for r in good_rows]
+    rows[6][1:4] = ["0.0", "0.0", "0.0"]
+    path = _write(tmp_path / "far.csv", HEADER, rows)
+    argv = ["identify", str(canonical_path()), "--data", str(path), "--out", str(tmp_path / "o")]
+    assert main([*argv, "--estimators", "least_squares"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and f"{path}: row 8, columns theta1-theta3: no pose" in err
 
 
 def test_cli_reports_bad_data_with_exit_code_2(tmp_path, good_rows, capsys):
@@ -240,23 +262,67 @@ def test_cli_writes_a_report(tmp_path, measured, capsys):
 
 def test_paper_model_least_squares(prior):
     from rrr3jax.config import config_from_dict, config_to_dict
-    from rrr3jax.problem import build_problem
 
     data = config_to_dict(prior)
     data["model"] = {"kind": "paper", "reading": "eq31"}
     data["controller"] = {"kind": "pd", "kp": 5.0, "kd": 1.0, "target_joints": [0.05, -0.03, 0.02]}
     data["simulation"] = {"duration": 0.2, "dt": 0.001}
-    problem = build_problem(config_from_dict(data))
-    run = problem.run()
-    theta0 = np.asarray(problem.model.linearization(problem.params)[0])
+    sim = Simulation.from_config(config_from_dict(data))
+    run = simulate(sim)
+    theta0 = np.asarray(sim.model.linearization(sim.params)[0])
     measured = Measurements(
         t=np.asarray(run.t), theta=np.asarray(run.theta) + theta0,
         theta_rate=np.asarray(run.theta_rate), tau=np.asarray(run.tau),
     )  # fmt: skip
     data["inertia"] = dict(data["inertia"], rotor=[0.12, 0.08, 0.1], platform_mass=0.4)
-    result = identify(config_from_dict(data), measured, estimators=("least_squares",))
+    options = IdentifyOptions(estimators=("least_squares",))
+    result = identify(Simulation.from_config(config_from_dict(data)), measured, options)
     # D_q qddot - J^T (m_p g, 0) = tau: the rotors and the platform mass; I_zz does not enter
     assert result.identifiability.base_names == ("rotor_1", "rotor_2", "rotor_3", "platform_mass")
-    true_base = result.base_of(problem.params)
+    true_base = result.base_of(sim.params)
     np.testing.assert_allclose(true_base, [0.1, 0.1, 0.1, 0.3], rtol=1e-12)
     assert _relative(result.estimates["least_squares"].base, true_base) < 1e-6
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        (dict(estimators=("least_squares", "kalman")), r"unknown estimator\(s\) \['kalman'\]"),
+        (dict(estimators=()), r"unknown estimator\(s\) \[\]: choose from least_squares"),
+        (dict(estimators="least_squares"), r"estimators = 'least_squares': give a tuple"),
+        (dict(free="rotor"), r"free = 'rotor': give a tuple of names, e\.g\. \('rotor',\)"),
+        (dict(noise=Noise(tau=-0.1)), r"noise\.tau = -0\.1: a standard deviation must be"),
+        (dict(noise=0.1), r"noise = 0\.1: give a Noise\("),
+        (dict(derivative="finite"), r"derivative = 'finite': choose one of spline, central"),
+        (dict(smoothing=-1.0), r"smoothing = -1\.0: give a penalty >= 0"),
+        (dict(smoothing=(1e-6, 1e-6)), r"smoothing = \(1e-06, 1e-06\): give a penalty"),
+        (dict(segment_duration=0.0), r"segment_duration = 0\.0: give the output-error segment"),
+        (dict(segment_duration=float("nan")), r"segment_duration = nan: .* > 0"),
+        (dict(substeps=0), r"substeps = 0: give a whole number >= 1"),
+        (dict(substeps=2.0), r"substeps = 2\.0: give a whole number >= 1"),
+        (dict(control="held"), r"control = 'held': choose one of continuous, sampled"),
+        (dict(control="sampled", substeps=2), r"control = 'sampled' with substeps = 2: .* use"),
+        (dict(continuity_weight=-1.0), r"continuity_weight = -1\.0: give a finite number >= 0"),
+        (dict(replay_controller="yes"), r"replay_controller = 'yes': give True or False"),
+        (dict(initial=np.ones(3)), r"initial: give a RobotParams"),
+        (dict(max_iterations=0), r"max_iterations = 0: give a whole number >= 1"),
+    ],
+)
+def test_bad_options_name_the_option_and_the_fix(changes, message):
+    with pytest.raises(ValueError, match=message) as error:
+        IdentifyOptions(**changes)
+    assert "\n" not in str(error.value)
+    with pytest.raises(ValueError, match=message):  # replace checks its changes too
+        IdentifyOptions().replace(**changes)
+
+
+def test_options_are_normalized():
+    options = IdentifyOptions(
+        estimators=["least_squares"], free=["rotor"], smoothing=np.array([1.0, 2.0, 3.0]),
+        substeps=np.int64(2), noise=Noise(tau=np.float64(0.5)),
+    )  # fmt: skip
+    assert options.estimators == ("least_squares",) and options.free == ("rotor",)
+    assert options.smoothing == (1.0, 2.0, 3.0) and type(options.substeps) is int
+    assert options.noise == Noise(tau=0.5) and type(options.noise.tau) is float
+    assert IdentifyOptions(smoothing=None).smoothing is None
+    assert IdentifyOptions(smoothing=1).smoothing == 1.0

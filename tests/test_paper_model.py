@@ -23,7 +23,7 @@ from helpers import canonical_params, canonical_path, home_pose
 from rrr3jax.controllers import PD, Gains, JointSetpoint
 from rrr3jax.dynamics.paper import PaperModel
 from rrr3jax.kinematics import inverse_kinematics, jacobian_q_diagonal, jacobian_x
-from rrr3jax.simulate import ideal_actuation, simulate
+from rrr3jax.simulation import InitialState, Simulation, ideal_actuation, simulate
 
 DT = 1e-3  # [s]
 NUM_STEPS = 800  # 0.8 s: the Appendix C step response is slow (time constants 1.1 s and 8.9 s)
@@ -90,20 +90,20 @@ def run(reading: str, gains: tuple) -> dict:
     kp, kd = gains
     pose = home_pose()
     zero = jnp.zeros(3)
-    trajectory = simulate(
+    sim = Simulation(
         PaperModel(pose, reading=reading),
         PD(),
         canonical_params(),
         Gains(jnp.asarray(kp), jnp.asarray(kd)),
         JointSetpoint(jnp.asarray(STEP)),
-        pose,
-        zero,
+        InitialState(pose, zero),
         ideal_actuation(),
-        DT,
+        jnp.asarray(DT),
         num_steps=NUM_STEPS,
         integrator="rk4",
         control="continuous",
     )
+    trajectory = simulate(sim)
     return {k: np.asarray(v) for k, v in trajectory._asdict().items() if k != "final_state"}
 
 

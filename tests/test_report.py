@@ -16,10 +16,9 @@ from PIL import Image
 from rrr3jax.cli import main
 from rrr3jax.config import config_from_dict, config_to_dict, load_config
 from rrr3jax.kinematics import inverse_kinematics
-from rrr3jax.problem import build_problem
 from rrr3jax.report import find_events, load_result, summary_numbers
 from rrr3jax.results import save_npz, trajectory_arrays
-from rrr3jax.simulate import Trajectory
+from rrr3jax.simulation import Simulation, Trajectory, simulate
 
 FIGURES = (
     "joint_angles",
@@ -166,7 +165,9 @@ def test_simulated_paper_model_result_end_to_end(tmp_path, capsys):
         simulation=dict(duration=0.05, dt=0.001, integrator="rk4", save_every=1),
     )
     config = config_from_dict(data)
-    arrays = trajectory_arrays(jax.block_until_ready(build_problem(config, jnp.float64).run()))
+    arrays = trajectory_arrays(
+        jax.block_until_ready(simulate(Simulation.from_config(config, jnp.float64)))
+    )
     path = _save(tmp_path / "paper.npz", arrays, data)
     result = load_result(path)
     np.testing.assert_allclose(result.pose_offset, HOME, atol=0)

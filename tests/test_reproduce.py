@@ -10,7 +10,7 @@ import test_tune
 from helpers import canonical_path
 
 from rrr3jax.config import config_from_dict
-from rrr3jax.objective import Parametrization, ProblemParts
+from rrr3jax.objective import Parametrization
 from rrr3jax.reproduce.cases import canonical_data
 from rrr3jax.reproduce.claims import (
     STEP,
@@ -20,7 +20,7 @@ from rrr3jax.reproduce.claims import (
     summarize,
 )
 from rrr3jax.scenarios import make_scenarios
-from rrr3jax.tune import _value_and_grad, tune
+from rrr3jax.tune import TuneOptions, _value_and_grad, tune
 
 
 def test_critical_settling_bound_is_the_critically_damped_2_percent_time():
@@ -70,9 +70,9 @@ def test_step_inertia_matches_the_reference_model():
 
 
 @pytest.fixture(scope="module")
-def lqr_problem():
-    """test_tune's LQR problem: the paper model without gravity, PD, per-joint gains."""
-    return test_tune.problem_of(
+def lqr_simulation():
+    """test_tune's LQR simulation: the paper model without gravity, PD, per-joint gains."""
+    return test_tune.simulation_of(
         {"kind": "paper"},
         dict(kind="pd", target_joints=[STEP] * 3, kp=[50.0, 80.0, 400.0], kd=[2.0, 3.0, 10.0]),
         duration=test_tune.LQR_DURATION,
@@ -81,29 +81,23 @@ def lqr_problem():
     )
 
 
-def test_forward_gradient_matches_reverse_mode(lqr_problem):
+def test_forward_gradient_matches_reverse_mode(lqr_simulation):
     """`gradient="forward"` (one jvp per gain) equals jax.grad of the same loss (1e-10)."""
     parametrization = Parametrization()
-    z = parametrization.initial(lqr_problem.gains, lqr_problem.controller)
-    args = (make_scenarios(lqr_problem), ProblemParts.of(lqr_problem), test_tune.LQR_LOSS)
-    v_rev, g_rev = _value_and_grad(z, *args, parametrization, False, "reverse")
-    v_fwd, g_fwd = _value_and_grad(z, *args, parametrization, False, "forward")
+    z = parametrization.initial(lqr_simulation.gains, lqr_simulation.controller)
+    args = (lqr_simulation, make_scenarios(lqr_simulation), test_tune.LQR_LOSS)
+    v_rev, g_rev = _value_and_grad(z, *args, parametrization, "reverse")
+    v_fwd, g_fwd = _value_and_grad(z, *args, parametrization, "forward")
     assert float(v_fwd) == pytest.approx(float(v_rev), rel=1e-12)
     for name in ("kp", "kd"):
         np.testing.assert_allclose(g_fwd[name], g_rev[name], rtol=1e-10, atol=0)
 
 
-def test_scipy_lbfgs_reaches_the_independent_optimum(lqr_problem):
+def test_scipy_lbfgs_reaches_the_independent_optimum(lqr_simulation):
     """SciPy's L-BFGS-B with forward-mode gradients reaches the optimum of the exact
     sampled linear response (Nelder-Mead on matrix exponentials, as in test_tune: 1e-4)."""
-    result = tune(
-        lqr_problem,
-        test_tune.LQR_LOSS,
-        optimizer="scipy_lbfgs",
-        gradient="forward",
-        iterations=60,
-        log=None,
-    )
+    options = TuneOptions(optimizer="scipy_lbfgs", gradient="forward", iterations=60)
+    result = tune(lqr_simulation, test_tune.LQR_LOSS, options=options)
     kp_star, kd_star = np.exp(test_tune.independent_optimum().x)
     assert result.converged, result.message
     np.testing.assert_allclose(result.gains.kp, kp_star, rtol=1e-4)

@@ -24,28 +24,40 @@ from rrr3jax.controllers import PD, Gains, JointSetpoint, NoTorque
 from rrr3jax.dynamics.base import OK, TYPE_I_SINGULAR
 from rrr3jax.dynamics.paper import PaperModel
 from rrr3jax.dynamics.task import TaskModel
-from rrr3jax.problem import build_problem
-from rrr3jax.simulate import batch_mesh, ideal_actuation, rollout, simulate, simulate_batch
+from rrr3jax.simulation import (
+    InitialState,
+    Simulation,
+    batch_mesh,
+    ideal_actuation,
+    rollout,
+    simulate,
+    simulate_batch,
+)
 
 DT = 1e-3  # [s]
 SHORT = 20  # steps of the short runs
 BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
 
 
-def paper_arguments(kp=(2.0, 3.0, 4.0), kd=(0.2, 0.3, 0.4), pose_offset=(0.0, 0.0, 0.0)):
-    """Positional arguments of `rollout` for the paper model under PD (strong float64
-    leaves throughout, so new values never change the compiled signature)."""
+def paper_sim(
+    kp=(2.0, 3.0, 4.0), kd=(0.2, 0.3, 0.4), pose_offset=(0.0, 0.0, 0.0), **static
+) -> Simulation:
+    """The paper model under PD for `SHORT` steps (strong float64 leaves throughout, so new
+    values never change the compiled signature); `static` replaces static fields."""
     pose = home_pose()
-    return (
+    return Simulation(
         PaperModel(pose),
         PD(),
         canonical_params(),
         Gains(jnp.asarray(np.asarray(kp, float)), jnp.asarray(np.asarray(kd, float))),
         JointSetpoint(jnp.asarray(np.array([0.005, -0.004, 0.003]))),
-        pose + jnp.asarray(np.asarray(pose_offset, float)),
-        jnp.asarray(np.array([0.01, 0.0, -0.02])),
+        InitialState(
+            pose + jnp.asarray(np.asarray(pose_offset, float)),
+            jnp.asarray(np.array([0.01, 0.0, -0.02])),
+        ),
         ideal_actuation(),
-        DT,
+        jnp.asarray(DT),
+        **(dict(num_steps=SHORT) | static),
     )
 
 
@@ -73,7 +85,7 @@ def as_numpy(trajectory) -> dict:
 
 @functools.cache
 def short_run():
-    return as_numpy(simulate(*paper_arguments(), num_steps=SHORT))
+    return as_numpy(simulate(paper_sim()))
 
 
 # --- Compilation ------------------------------------------------------------------------------
@@ -92,21 +104,13 @@ class TracedPD:
         return PD().torque(gains, params, observation, reference, t)
 
 
-def gain_batch(scale: float):
-    """Paper-model arguments with a batch of 3 gains (first: the default gains), every
-    other leaf broadcast, for `simulate_batch`."""
+def gain_batch(scale: float) -> tuple[Simulation, dict]:
+    """The paper-model simulation under a traced PD and a batch of 3 gains (first: the
+    default gains) for `simulate_batch`."""
     kp = np.array([[2.0, 3.0, 4.0], [1.0, 1.0, 1.0], [5.0, 0.5, 2.0]])
     kd = 0.1 * kp
     kp[1:] *= scale
-    model, _, *leaves, dt = paper_arguments()
-    gains = Gains(jnp.asarray(kp), jnp.asarray(kd))
-    params, _, reference, pose, rate, actuation = leaves
-    batched = jax.tree_util.tree_map(
-        lambda x: jnp.broadcast_to(x, (3, *jnp.shape(x))),
-        (params, reference, pose, rate, actuation),
-    )
-    params, reference, pose, rate, actuation = batched
-    return (model, TracedPD(), params, gains, reference, pose, rate, actuation, dt)
+    return paper_sim().replace(controller=TracedPD()), {"gains.kp": kp, "gains.kd": kd}
 
 
 def test_a_gain_sweep_under_vmap_compiles_once():
@@ -115,17 +119,17 @@ def test_a_gain_sweep_under_vmap_compiles_once():
     compiled; every member equals its unbatched `simulate` run (1e-12)."""
     TRACES.clear()
     with CompileCounter() as first:
-        out = simulate_batch(*gain_batch(1.0), num_steps=SHORT)
+        out = simulate_batch(*gain_batch(1.0))
     traced = len(TRACES)
     with CompileCounter() as second:
-        again = simulate_batch(*gain_batch(3.0), num_steps=SHORT)
+        again = simulate_batch(*gain_batch(3.0))
     assert first.names.count("jit(simulate_batch)") == 1
     assert traced > 0 and len(TRACES) == traced
     assert second.names == []
     np.testing.assert_allclose(out.theta[0], short_run()["theta"], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(again.theta[0], out.theta[0])
     assert not np.allclose(again.theta[1], out.theta[1])
-    single = simulate(*paper_arguments(kp=[5.0, 0.5, 2.0], kd=[0.5, 0.05, 0.2]), num_steps=SHORT)
+    single = simulate(paper_sim(kp=[5.0, 0.5, 2.0], kd=[0.5, 0.05, 0.2]))
     np.testing.assert_allclose(out.theta[2], single.theta, rtol=0, atol=1e-12)
 
 
@@ -133,10 +137,10 @@ def test_chunks_and_a_mesh_give_the_one_vmap_result():
     """Chunks of 2 of a batch of 3 (one full chunk and a remainder, `lax.map`) and a
     one-device mesh (`shard_map`) give what one vmap gives (1e-12); 2 devices: see
     `test_distributed.py`."""
-    arguments = gain_batch(2.0)
-    whole = simulate_batch(*arguments, num_steps=SHORT, chunk_size=None)
-    chunked = simulate_batch(*arguments, num_steps=SHORT, chunk_size=2)
-    sharded = simulate_batch(*arguments, num_steps=SHORT, chunk_size=2, mesh=batch_mesh())
+    sim, batch = gain_batch(2.0)
+    whole = simulate_batch(sim, batch, chunk_size=None)
+    chunked = simulate_batch(sim, batch, chunk_size=2)
+    sharded = simulate_batch(sim, batch, chunk_size=2, mesh=batch_mesh())
     for other in (chunked, sharded):
         np.testing.assert_allclose(other.theta, whole.theta, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(other.status, whole.status)
@@ -147,10 +151,12 @@ def test_simulate_does_not_recompile_for_new_values():
     """New gains, poses, rates and dt of the same shapes reuse the compiled `simulate`."""
     short_run()  # compiled here, if no other test did
     with CompileCounter() as counter:
-        args = list(paper_arguments(kp=[5.0, 1.0, 2.0], pose_offset=[0.01, 0.0, 0.02]))
-        args[6] = jnp.asarray(np.array([0.1, 0.2, 0.3]))
-        args[-1] = 2e-3
-        moved = simulate(*args, num_steps=SHORT)
+        sim = paper_sim(kp=[5.0, 1.0, 2.0], pose_offset=[0.01, 0.0, 0.02])
+        sim = sim.replace(
+            initial=sim.initial._replace(pose_rate=jnp.asarray(np.array([0.1, 0.2, 0.3]))),
+            dt=jnp.asarray(2e-3),
+        )
+        moved = simulate(sim)
     assert counter.names == []
     assert not np.allclose(moved.theta, short_run()["theta"])
 
@@ -165,7 +171,7 @@ def test_jitted_simulate_equals_eager_rollout():
     steps = 5
     jitted = short_run()
     with jax.disable_jit():
-        eager = as_numpy(rollout(*paper_arguments(), num_steps=steps))
+        eager = as_numpy(rollout(paper_sim(num_steps=steps)))
     for name, value in eager.items():
         if name != "final_state":
             expected = jitted[name][: steps + 1]
@@ -180,7 +186,7 @@ def test_save_every_takes_every_kth_sample():
     """`save_every=5` saves samples 0, 5, 10, ... of the `save_every=1` run (1e-13), and the
     same final state; the work integral too."""
     every = short_run()
-    decimated = as_numpy(simulate(*paper_arguments(), num_steps=SHORT, save_every=5))
+    decimated = as_numpy(simulate(paper_sim(save_every=5)))
     assert decimated["t"].shape == (SHORT // 5 + 1,)
     for name, value in decimated.items():
         if name == "final_state":
@@ -195,21 +201,13 @@ def test_save_every_takes_every_kth_sample():
 
 def _gain_gradient_program(save_every: int, checkpoint: bool):
     """Compiled `d/dkp sum(theta^2)` over the saved samples of the short paper-model run."""
-    args = paper_arguments()
+    sim = paper_sim(save_every=save_every, checkpoint=checkpoint)
 
     def loss(kp):
-        gains = Gains(kp, args[3].kd)
-        trajectory = rollout(
-            *args[:3],
-            gains,
-            *args[4:],
-            num_steps=SHORT,
-            save_every=save_every,
-            checkpoint=checkpoint,
-        )
+        trajectory = rollout(sim.replace(gains=sim.gains._replace(kp=kp)))
         return jnp.sum(trajectory.theta**2)
 
-    return jax.jit(jax.grad(loss)).lower(args[3].kp).compile(), args[3].kp
+    return jax.jit(jax.grad(loss)).lower(sim.gains.kp).compile(), sim.gains.kp
 
 
 @pytest.mark.parametrize("save_every, loops", [(SHORT, 4), (5, 5)])
@@ -241,7 +239,7 @@ def test_checkpointing_keeps_the_gradient_and_recomputes_only_with_several_block
 )
 def test_bad_static_options_are_value_errors(options, message):
     with pytest.raises(ValueError, match=message):
-        rollout(*paper_arguments(), **options)
+        paper_sim(**options)
 
 
 # --- A status freezes the state ---------------------------------------------------------------
@@ -251,18 +249,18 @@ def test_bad_static_options_are_value_errors(options, message):
 def falling_task_model():
     """canonical-1 falling from home with zero torque, task model, 0.4 s."""
     pose = home_pose()
-    trajectory = simulate(
+    sim = Simulation(
         TaskModel(),
         NoTorque(),
         canonical_params(),
         Gains(jnp.zeros(3), jnp.zeros(3)),
         JointSetpoint(jnp.zeros(3)),
-        pose,
-        jnp.zeros(3),
+        InitialState(pose, jnp.zeros(3)),
         ideal_actuation(),
-        DT,
+        jnp.asarray(DT),
         num_steps=400,
     )
+    trajectory = simulate(sim)
     return as_numpy(trajectory)
 
 
@@ -334,15 +332,14 @@ def pd_config(**controller) -> dict:
 def test_constrained_model_energy_balance_under_pd():
     """`E - E0 = int tau . thetadot dt` for the constrained model under PD (1e-9 J; RK4's
     error on this 50-step run is far below), and E changes by far more than that."""
-    problem = build_problem(config_from_dict(pd_config()))
-    run = as_numpy(problem.run())
+    run = as_numpy(simulate(Simulation.from_config(config_from_dict(pd_config()))))
     change = run["energy"] - run["energy"][0]
     np.testing.assert_allclose(change, run["work"], rtol=0, atol=1e-9)
     assert np.max(np.abs(change)) > 1e-3
     assert np.all(run["status"] == OK) and np.max(run["closure"]) < 1e-12
 
 
-# --- Problems built from configs ---------------------------------------------------------------
+# --- Simulations built from configs ------------------------------------------------------------
 
 
 def test_paper_model_pose_set_points_are_deviations():
@@ -351,17 +348,17 @@ def test_paper_model_pose_set_points_are_deviations():
     the joint target `q = J^-1 (X - X0)` (eq. 19; J from the reference model, 1e-12)."""
     data = pd_config(target_pose=[0.76, 0.44, 0.01])
     data["model"] = dict(kind="paper")
-    problem = build_problem(config_from_dict(data))
+    sim = Simulation.from_config(config_from_dict(data))
     x0 = np.asarray(home_pose())
     robot = reference_model.ReferenceRobot.from_toml(canonical_path())
     jq, jx = reference_model.reciprocal_jacobians(robot, reference_model.assemble(robot, x0))
     deviation = np.array([0.76, 0.44, 0.01]) - x0
-    np.testing.assert_allclose(problem.reference.pose_target, deviation, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(sim.reference.pose_target, deviation, rtol=0, atol=1e-15)
     np.testing.assert_allclose(
-        problem.reference.theta, np.linalg.solve(np.diag(jq), jx @ deviation), rtol=0, atol=1e-12
+        sim.reference.theta, np.linalg.solve(np.diag(jq), jx @ deviation), rtol=0, atol=1e-12
     )
     del data["controller"]["target_pose"]
-    held = build_problem(config_from_dict(data)).reference
+    held = Simulation.from_config(config_from_dict(data)).reference
     np.testing.assert_allclose(held.pose_target, 0.0, atol=1e-15)
     np.testing.assert_allclose(held.theta, 0.0, atol=1e-15)
 
@@ -372,4 +369,4 @@ def test_paper_model_rejects_a_trajectory():
     with pytest.raises(
         ValueError, match="controller.trajectory: the paper model tracks set points"
     ):
-        build_problem(config_from_dict(data))
+        Simulation.from_config(config_from_dict(data))

@@ -13,7 +13,9 @@ Independent checks:
   type I singularity (margins below 1e-3 at saved samples);
 - the smooth settling time against the closed-form settling time of a first-order
   response, `tau ln(1 / band)`, and the overshoot term against its definition;
-- positivity of the gains for any value of the optimizer's variables.
+- positivity of the gains for any value of the optimizer's variables;
+- the evaluations each `tune` call reports against a count the loss keeps itself, for
+  calls one after another on one compiled step.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import tomllib
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 import scipy.linalg
 import scipy.optimize
@@ -35,10 +38,16 @@ from helpers import canonical_path
 from rrr3jax.config import config_from_dict
 from rrr3jax.controllers import Gains, OpenLoop
 from rrr3jax.losses import Loss, overshoot, settling_time
-from rrr3jax.objective import Parametrization, batch_rollout, objective, scenario_terms
-from rrr3jax.problem import build_problem
+from rrr3jax.objective import (
+    Parametrization,
+    batch_rollout,
+    objective,
+    scenario_terms,
+    with_variables,
+)
 from rrr3jax.scenarios import make_scenarios
-from rrr3jax.tune import tune
+from rrr3jax.simulation import Simulation
+from rrr3jax.tune import TuneOptions, format_iteration, tune
 
 STEP = 0.005  # [rad] the paper's step of every joint
 ROTOR = 0.1  # [kg m^2] D_q of canonical-1
@@ -53,7 +62,9 @@ def canonical() -> dict:
         return tomllib.load(f)
 
 
-def problem_of(model: dict, controller: dict, duration, save_every, integrator="rk4", gravity=None):
+def simulation_of(
+    model: dict, controller: dict, duration, save_every, integrator="rk4", gravity=None
+) -> Simulation:
     data = copy.deepcopy(canonical())
     data["model"] = model
     data["controller"] = controller
@@ -62,12 +73,11 @@ def problem_of(model: dict, controller: dict, duration, save_every, integrator="
     )
     if gravity is not None:
         data["environment"]["gravity"] = gravity
-    return build_problem(config_from_dict(data), jnp.float64)
+    return Simulation.from_config(config_from_dict(data), jnp.float64)
 
 
-def loss_and_terms(z, problem, loss, scenarios, parametrization):
-    gains, controller = parametrization.apply(z, problem.gains, problem.controller)
-    trajectories = batch_rollout(problem, scenarios, gains, controller)
+def loss_and_terms(z, sim, loss, scenarios, parametrization):
+    trajectories = batch_rollout(with_variables(sim, z, parametrization), scenarios)
     terms = scenario_terms(loss, trajectories, scenarios)
     total = sum(w * terms[name][0] for name, w in loss.weights().items())
     return total, (terms, trajectories)
@@ -90,7 +100,7 @@ FULL_LOSS = Loss(
 
 def test_gain_gradient_matches_finite_differences():
     # joint 1 underdamped (overshoots); joint 2's torque starts above the soft limit
-    problem = problem_of(
+    sim = simulation_of(
         {"kind": "paper"},
         dict(
             kind="pd_gravity", target_joints=[STEP] * 3, kp=[20.0, 30.0, 10.0], kd=[0.3, 3.0, 2.0]
@@ -100,13 +110,13 @@ def test_gain_gradient_matches_finite_differences():
         integrator="euler",  # the scan is differentiated the same way; compiles faster
     )
     parametrization = Parametrization()
-    scenarios = make_scenarios(problem)
-    z = parametrization.initial(problem.gains, problem.controller)
+    scenarios = make_scenarios(sim)
+    z = parametrization.initial(sim.gains, sim.controller)
     run = jax.jit(
         jax.value_and_grad(
             functools.partial(
                 loss_and_terms,
-                problem=problem,
+                sim=sim,
                 loss=FULL_LOSS,
                 scenarios=scenarios,
                 parametrization=parametrization,
@@ -132,7 +142,7 @@ def test_gain_gradient_matches_finite_differences():
 
 
 def test_open_loop_torque_gradient_matches_finite_differences():
-    base = problem_of(
+    base = simulation_of(
         {"kind": "paper"},
         dict(kind="pd", target_joints=[STEP] * 3),
         duration=0.3,
@@ -141,14 +151,12 @@ def test_open_loop_torque_gradient_matches_finite_differences():
     )
     times = jnp.linspace(0.0, 0.3, 7)
     torques = jnp.asarray(np.random.default_rng(0).normal(0.0, 0.5, (7, 3)))
-    problem = dataclasses.replace(base, controller=OpenLoop(times, torques))
+    sim = base.replace(controller=OpenLoop(times, torques))
     parametrization = Parametrization(gains=(), controller_fields=("torques",))
-    scenarios = make_scenarios(problem)
-    z = parametrization.initial(problem.gains, problem.controller)
+    scenarios = make_scenarios(sim)
+    z = parametrization.initial(sim.gains, sim.controller)
     loss = Loss(ise=1.0, effort=0.1, overshoot=10.0, error_scale=STEP)
-    run = jax.jit(
-        jax.value_and_grad(lambda z: objective(z, problem, loss, scenarios, parametrization))
-    )
+    run = jax.jit(jax.value_and_grad(lambda z: objective(z, sim, loss, scenarios, parametrization)))
     _, grad = run(z)
     rng = np.random.default_rng(1)
     for _ in range(2):
@@ -197,7 +205,7 @@ def independent_optimum() -> scipy.optimize.OptimizeResult:
 
 @pytest.fixture(scope="module")
 def lbfgs_result():
-    problem = problem_of(
+    sim = simulation_of(
         {"kind": "paper"},
         dict(kind="pd", target_joints=[STEP] * 3, kp=[50.0, 80.0, 400.0], kd=[2.0, 3.0, 10.0]),
         duration=LQR_DURATION,
@@ -205,7 +213,12 @@ def lbfgs_result():
         gravity=[0.0, 0.0],
     )
     lines = []
-    result = tune(problem, LQR_LOSS, optimizer="lbfgs", iterations=60, log=lines.append)
+    result = tune(
+        sim,
+        LQR_LOSS,
+        options=TuneOptions(optimizer="lbfgs", iterations=60),
+        callback=lambda record: lines.append(format_iteration(record)),
+    )
     return result, lines
 
 
@@ -241,7 +254,7 @@ def test_lbfgs_history_decreases_and_gains_stay_positive(lbfgs_result):
 def test_tuning_again_reuses_the_compiled_step(lbfgs_result):
     tune_module = importlib.import_module("rrr3jax.tune")  # the module, not the function
 
-    problem = problem_of(
+    sim = simulation_of(
         {"kind": "paper"},
         dict(kind="pd", target_joints=[STEP] * 3, kp=[150.0, 250.0, 190.0], kd=[5.0, 7.0, 6.0]),
         duration=LQR_DURATION,
@@ -249,9 +262,76 @@ def test_tuning_again_reuses_the_compiled_step(lbfgs_result):
         gravity=[0.0, 0.0],
     )
     compiled = tune_module._step._cache_size()
-    again = tune(problem, LQR_LOSS, iterations=2, log=None)
+    again = tune(sim, LQR_LOSS, options=TuneOptions(iterations=2))
     assert tune_module._step._cache_size() == compiled
     assert again.history[-1]["loss"] < again.initial_loss
+
+
+EVALUATED: list[int] = []
+"""One entry per evaluation of a `CountedLoss` (of its one scenario), noted on the host."""
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class CountedLoss(Loss):
+    """A `Loss` that notes each of its evaluations in `EVALUATED`, a count independent of
+    the one `tune` reports."""
+
+    def __call__(self, trajectory, reference, params):
+        value = super().__call__(trajectory, reference, params)
+        jax.debug.callback(lambda _: EVALUATED.append(1), value)
+        return value
+
+
+def test_each_tune_call_counts_its_own_evaluations():
+    tune_module = importlib.import_module("rrr3jax.tune")
+    sim = simulation_of(
+        {"kind": "paper"},
+        dict(kind="pd", target_joints=[STEP] * 3, kp=[50.0, 80.0, 400.0], kd=[2.0, 3.0, 10.0]),
+        duration=0.1,
+        save_every=1,
+        integrator="euler",
+        gravity=[0.0, 0.0],
+    )
+    loss = CountedLoss(ise=1.0, effort=0.01, error_scale=STEP, torque_scale=0.1)
+    counts, compiled = [], []
+    for iterations in (8, 3):
+        EVALUATED.clear()
+        result = tune(sim, loss, options=TuneOptions(iterations=iterations))
+        assert result.evaluations == len(EVALUATED) == result.history[-1]["evaluations"]
+        counts.append(result.evaluations)
+        compiled.append(tune_module._step._cache_size())
+    assert counts[0] > counts[1] >= 3  # each call's own count, none carried over
+    assert compiled[0] == compiled[1]  # the count is returned, not baked into the step
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (dict(optimizer="sgd"), "unknown optimizer 'sgd'"),
+        (dict(optimizer=0.1), "optax.GradientTransformation, got float"),
+        (dict(gradient="central"), "unknown gradient 'central'"),
+        (dict(gains=("ki",)), r"unknown gain\(s\) \['ki'\]"),
+        (dict(gains=()), "nothing to tune"),
+        (dict(positivity="square"), "unknown positivity 'square'"),
+        (dict(iterations=0), "iterations=0; give at least 1"),
+        (dict(iterations=2.5), "iterations must be an int"),
+        (dict(learning_rate=0.0), "learning_rate=0.0; give a positive step size"),
+        (dict(loss_tolerance=-1.0), "loss_tolerance=-1.0; give a tolerance >= 0"),
+        (dict(gradient_tolerance=float("nan")), "gradient_tolerance=nan"),
+    ],
+)
+def test_tune_options_are_checked(options, message):
+    with pytest.raises(ValueError, match=message) as error:
+        TuneOptions(**options)
+    assert str(error.value).startswith("tune: ") and "\n" not in str(error.value)
+
+
+def test_tune_options_keep_their_names_as_tuples():
+    options = TuneOptions(optax.sgd(0.1), gains=["kp"], controller_fields=[], tie_joints=True)
+    assert options.gains == ("kp",) and options.controller_fields == ()
+    assert options.parametrization == Parametrization(("kp",), (), True, "log")
+    hash(options.parametrization)  # a static argument of the compiled step
 
 
 @pytest.mark.parametrize("positivity", ["log", "softplus"])
@@ -276,7 +356,7 @@ def test_gradient_is_finite_through_singularities():
     # weak gains on the full model: the robot falls through a type I singularity
     # (chain 2 changes its working mode at t = 0.397 s) and a type II one (its assembly
     # mode changes at 0.447 s)
-    problem = problem_of(
+    sim = simulation_of(
         {"kind": "full", "formulation": "constrained"},
         dict(kind="pd", kp=0.17, kd=0.1),
         duration=0.45,
@@ -285,13 +365,13 @@ def test_gradient_is_finite_through_singularities():
     )
     loss = dataclasses.replace(FULL_LOSS, error_scale=0.1, torque_scale=0.01, limit=0.005)
     parametrization = Parametrization()
-    scenarios = make_scenarios(problem)
-    z = parametrization.initial(problem.gains, problem.controller)
+    scenarios = make_scenarios(sim)
+    z = parametrization.initial(sim.gains, sim.controller)
     run = jax.jit(
         jax.value_and_grad(
             functools.partial(
                 loss_and_terms,
-                problem=problem,
+                sim=sim,
                 loss=loss,
                 scenarios=scenarios,
                 parametrization=parametrization,
@@ -328,14 +408,14 @@ def test_settling_time_of_a_first_order_response():
 
 
 def test_bad_input_is_refused_before_tracing():
-    problem = problem_of({"kind": "paper"}, dict(kind="pd", kp=0.0, kd=0.1), 0.1, 10)
+    sim = simulation_of({"kind": "paper"}, dict(kind="pd", kp=0.0, kd=0.1), 0.1, 10)
     with pytest.raises(ValueError, match="must be positive"):
-        tune(problem, LQR_LOSS, iterations=1)
-    good = dataclasses.replace(problem, gains=Gains(jnp.ones(3), jnp.ones(3)))
+        tune(sim, LQR_LOSS, options=TuneOptions(iterations=1))
+    good = sim.replace(gains=Gains(jnp.ones(3), jnp.ones(3)))
     with pytest.raises(ValueError, match="no array field 'torques'"):
-        tune(good, LQR_LOSS, controller_fields=("torques",), iterations=1)
+        tune(good, LQR_LOSS, options=TuneOptions(controller_fields=("torques",), iterations=1))
     with pytest.raises(ValueError, match="unknown optimizer"):
-        tune(good, LQR_LOSS, optimizer="sgd", iterations=1)
+        tune(good, LQR_LOSS, options=TuneOptions(optimizer="sgd", iterations=1))
     with pytest.raises(ValueError, match="settling_target"):
         Loss(settling_target=-1.0)
 

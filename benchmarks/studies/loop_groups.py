@@ -7,8 +7,8 @@ a buffer over 512 bytes; otherwise it dispatches them to its thread pool. A roll
 reverse-mode gradient stores RK4's 4 stage inputs per step (4 x 3 floats a leaf for the
 task model), so without grouping the backward loop reads from buffers over that size,
 and groups of 8 steps (768 bytes) are over it too. (A model without `stage_loop`, the
-paper model, keeps groups of 8: `rrr3jax.simulate.INLINED_STEPS_PER_LOOP`.)
-`rrr3jax.simulate.STEPS_PER_LOOP` is set to 4 (as shipped), 8 or 1 (no
+paper model, keeps groups of 8: `rrr3jax.simulation._xla.INLINED_STEPS_PER_LOOP`.)
+`rrr3jax.simulation._xla.STEPS_PER_LOOP` is set to 4 (as shipped), 8 or 1 (no
 grouping) before each program is traced, in this one process. Per case, the forward
 pass and the gradient of `ours.make_loss` (13 leaves, 1 s, batch 1) under each setting,
 the calls alternated: median and fastest wall time, median CPU time (both cores count),
@@ -20,7 +20,6 @@ to show that grouping costs nothing there.
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import time
 from pathlib import Path
@@ -47,12 +46,11 @@ from common import (  # noqa: E402
     write_json,
 )
 
-simulate = importlib.import_module("rrr3jax.simulate")  # the module: the package's `simulate` is
-# the jitted function of that name
+from rrr3jax.simulation import _xla  # noqa: E402  (`_xla.steps_per_loop` reads STEPS_PER_LOOP)
 
 SETTINGS = {"groups of 4": 4, "groups of 8": 8, "one loop": 1}
-SHIPPED = "groups of 4"  # the setting of rrr3jax.simulate.STEPS_PER_LOOP
-assert SETTINGS[SHIPPED] == simulate.STEPS_PER_LOOP, "SHIPPED must name the shipped setting"
+SHIPPED = "groups of 4"  # the setting of rrr3jax.simulation._xla.STEPS_PER_LOOP
+assert SETTINGS[SHIPPED] == _xla.STEPS_PER_LOOP, "SHIPPED must name the shipped setting"
 CASES = (("task", True), ("task", False), ("constrained", True))  # (model, checkpoint)
 ROUNDS = 30
 BATCH = 1024
@@ -62,11 +60,11 @@ RUNS = 5
 def _traced_with(steps_per_loop: int, compile_program):
     """`compile_program()` traced from cleared caches with `STEPS_PER_LOOP` set."""
     jax.clear_caches()
-    shipped, simulate.STEPS_PER_LOOP = simulate.STEPS_PER_LOOP, steps_per_loop
+    shipped, _xla.STEPS_PER_LOOP = _xla.STEPS_PER_LOOP, steps_per_loop
     try:
         return compile_program()
     finally:
-        simulate.STEPS_PER_LOOP = shipped
+        _xla.STEPS_PER_LOOP = shipped
 
 
 def _compiled(fn, args, steps_per_loop):
@@ -122,15 +120,17 @@ def gradient_case(kind: str, checkpoint: bool) -> dict:
 
 
 def forward_batch_case() -> dict:
-    args = ours.batched_arguments("task", "float64", BATCH)
+    sim, values = ours.batched("task", "float64", BATCH)
     programs = {}
     for setting, steps in SETTINGS.items():
         start = time.perf_counter()
-        compiled, _ = _traced_with(steps, lambda: ours.compile_rollout("task", args, NUM_STEPS))
+        compiled, _ = _traced_with(steps, lambda: ours.compile_rollout(sim, values))
         programs[setting] = (compiled, time.perf_counter() - start)
-    calls = {s: (lambda c=c: jax.block_until_ready(c(*args))) for s, (c, _) in programs.items()}
+    calls = {
+        s: (lambda c=c: jax.block_until_ready(c(sim, values))) for s, (c, _) in programs.items()
+    }
     timings = alternated(calls, RUNS)
-    finals = [ours.final_pose("task", c(*args)) for c, _ in programs.values()]
+    finals = [ours.final_pose(c(sim, values)) for c, _ in programs.values()]
     return dict(
         kind="task",
         batch=BATCH,

@@ -53,9 +53,9 @@ def _largest_difference(a, b) -> float:
 
 
 def forward(kind: str) -> dict:
-    arguments = ours.batched_arguments(kind, "float64", BATCH)
-    args = {
-        name: (dataclasses.replace(arguments[0], stage_loop=loop),) + arguments[1:]
+    nominal, values = ours.batched(kind, "float64", BATCH)
+    sims = {
+        name: nominal.replace(model=dataclasses.replace(nominal.model, stage_loop=loop))
         for name, loop in VARIANTS.items()
     }
     compile_s = {name: [] for name in VARIANTS}
@@ -63,11 +63,11 @@ def forward(kind: str) -> dict:
     for _ in range(COMPILES):
         for name in VARIANTS:
             jax.clear_caches()
-            compiled[name], seconds = ours.compile_rollout(kind, args[name], NUM_STEPS)
+            compiled[name], seconds = ours.compile_rollout(sims[name], values)
             compile_s[name].append(seconds["lower_s"] + seconds["compile_s"])
-    finals = {name: jax.block_until_ready(c(*args[name])) for name, c in compiled.items()}
+    finals = {name: jax.block_until_ready(c(sims[name], values)) for name, c in compiled.items()}
     calls = {
-        name: (lambda c=c, a=args[name]: jax.block_until_ready(c(*a)))
+        name: (lambda c=c, s=sims[name]: jax.block_until_ready(c(s, values)))
         for name, c in compiled.items()
     }
     run_s = {name: t["times_s"] for name, t in alternated(calls, RUNS).items()}

@@ -118,9 +118,9 @@ def worker_forward() -> dict:
 
     rows = []
     for kind in ours.KINDS:
-        args = ours.batched_arguments(kind, "float64", FORWARD_BATCH)
-        compiled, compile_times = ours.compile_rollout(kind, args, 1000)
-        timing = measure(lambda c=compiled, a=args: jax.block_until_ready(c(*a)), 3)
+        sim, values = ours.batched(kind, "float64", FORWARD_BATCH, num_steps=1000)
+        compiled, compile_times = ours.compile_rollout(sim, values)
+        timing = measure(lambda c=compiled, s=sim, v=values: jax.block_until_ready(c(s, v)), 3)
         rows.append(
             dict(
                 kind=kind,

@@ -1,4 +1,8 @@
-"""`rrr3jax identify CONFIG --data TRAJ.csv --out DIR`: estimate the inertial parameters."""
+"""Command line: `rrr3jax identify CONFIG --data TRAJ.csv --out DIR`, the inertias estimated.
+
+The options become an `IdentifyOptions`; a problem with the data is reported with the
+CSV's path and row (the header being row 1).
+"""
 
 from __future__ import annotations
 
@@ -65,8 +69,9 @@ def run(args) -> int:
     """Runs `rrr3jax identify` on the parsed `args`; returns the exit status (0)."""
     from rrr3jax.cli.common import output_folder
     from rrr3jax.cli.progress import progress_bar
-    from rrr3jax.identify import Noise, identify, read_measurements
+    from rrr3jax.identify import DataError, IdentifyOptions, Noise, identify, read_measurements
     from rrr3jax.identify.report import write_report
+    from rrr3jax.simulation import Simulation
 
     estimators = tuple(e.strip() for e in args.estimators.split(",") if e.strip())
     smoothing = _smoothing(args.smoothing)
@@ -85,7 +90,17 @@ def run(args) -> int:
         raise ValueError(f"{args.out} exists and is not empty; pass --force to write into it")
     config = load(args)
     data = read_measurements(args.data)
-    noise = Noise(args.noise_theta, args.noise_rate, args.noise_tau)
+    options = IdentifyOptions(
+        estimators=estimators,
+        free=args.free,
+        noise=Noise(args.noise_theta, args.noise_rate, args.noise_tau),
+        derivative=args.derivative,
+        smoothing=smoothing,
+        segment_duration=args.segment,
+        control=args.control,
+        replay_controller=args.replay_controller,
+    )
+    sim = Simulation.from_config(config, config.params.gravity.dtype)
     start = time.perf_counter()
 
     def on_estimate(method: str, estimate) -> None:
@@ -93,13 +108,10 @@ def run(args) -> int:
         bar.update(1)
 
     with progress_bar(len(estimators), "identify", "estimator", args.quiet) as bar:
-        result = identify(
-            config, data, estimators=estimators, free=args.free,
-            noise=noise if any(noise) else None, derivative=args.derivative,
-            smoothing=smoothing, segment_duration=args.segment, control=args.control,
-            replay_controller=args.replay_controller, source=str(args.data), csv_rows=True,
-            callback=on_estimate,
-        )  # fmt: skip
+        try:
+            result = identify(sim, data, options, callback=on_estimate)
+        except DataError as error:
+            raise error.at(str(args.data), csv_rows=True) from None
     elapsed = time.perf_counter() - start
     folder = output_folder(args.out, args.force)
     header = (

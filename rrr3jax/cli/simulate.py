@@ -37,8 +37,8 @@ def run(args) -> int:
     from rrr3jax.config import config_to_dict
     from rrr3jax.dynamics.base import STATUS_NAMES
     from rrr3jax.events import find_events
-    from rrr3jax.problem import build_problem
     from rrr3jax.results import check_output_path, save_csv, save_npz, trajectory_arrays
+    from rrr3jax.simulation import Simulation, simulate
 
     check_output_path(args.out, args.force)
     if args.csv is not None:
@@ -53,9 +53,9 @@ def run(args) -> int:
         if args.plot.is_dir() and any(args.plot.iterdir()) and not args.force:
             raise ValueError(f"{args.plot} exists and is not empty; pass --force to write into it")
     config = load(args)
-    problem = build_problem(config, dtype_of(args))
+    sim = Simulation.from_config(config, dtype_of(args))
     start = time.perf_counter()
-    trajectory = jax.block_until_ready(problem.run())
+    trajectory = jax.block_until_ready(simulate(sim))
     elapsed = time.perf_counter() - start
     arrays = trajectory_arrays(trajectory)
     status = int(arrays["status"][-1])
@@ -74,7 +74,7 @@ def run(args) -> int:
         save_csv(args.csv, arrays)
     if args.plot is not None:
         folder = output_folder(args.plot, args.force)
-        desired = jax.jit(jax.vmap(lambda t: problem.reference.joints(problem.params, t).value))
+        desired = jax.jit(jax.vmap(lambda t: sim.reference.joints(sim.params, t).value))
         target = np.asarray(desired(arrays["t"]))  # (N, 3): trajectories move
         plotting.save_response_figures(
             folder,
@@ -86,7 +86,7 @@ def run(args) -> int:
         )
     formulation = f", {config.model.formulation}" if config.model.kind == "full" else ""
     print(
-        f"simulated {arrays['t'][-1]:g} s ({problem.num_steps} steps, {config.model.kind} model"
+        f"simulated {arrays['t'][-1]:g} s ({sim.num_steps} steps, {config.model.kind} model"
         f"{formulation}) in {elapsed:.2f} s "
         f"(compile included); status: {STATUS_NAMES.get(status, status)}"
         + (f" from t = {arrays['t'][stopped[0]]:g} s" if stopped.size else "")

@@ -1,4 +1,4 @@
-"""`rrr3jax sweep CONFIG --grid kp=0.1:100:64:log --grid kd=0.01:10:64:log --out DIR`.
+"""Front ends: `rrr3jax sweep CONFIG --grid kp=0.1:100:64:log --grid kd=0.01:10:64:log --out DIR`.
 
 Simulates a grid (or `--samples FILE.csv`) of variations of a config and writes
 per element only its response metrics: `DIR/metrics.npz` and `DIR/metrics.csv`,
@@ -6,7 +6,8 @@ heatmaps `DIR/heatmap_<metric>.png` for two-dimensional grids, and a summary
 with the best element. Chunks are written as they finish
 (`DIR/chunks/chunk_00003.npz`, listed by the manifest `DIR/sweep.json`, which
 holds a hash of the config and the grid), so `--resume` continues an
-interrupted sweep; a folder of another sweep is refused.
+interrupted sweep; a folder of another sweep is refused. The folder is written
+by `rrr3jax.sweep_store` (`load_stored` reads it back).
 
 Grid axes: `NAME=START:STOP:COUNT[:lin|log]` or `NAME=V1,V2,...`; names are
 those of `rrr3jax.sweep` (`kp`, `gains.kd[0]`, `inertia.platform_mass`, ...).
@@ -15,10 +16,6 @@ those of `rrr3jax.sweep` (`kp`, `gains.kd[0]`, `inertia.platform_mass`, ...).
 from __future__ import annotations
 
 import csv
-import hashlib
-import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -26,13 +23,17 @@ import numpy as np
 from rrr3jax.cli.common import add_config_argument, dtype_of, load
 from rrr3jax.cli.progress import add_quiet_argument
 
-FORMAT = "rrr3jax-sweep"
-"""The `format` of `DIR/sweep.json`, which `--resume` checks."""
-FORMAT_VERSION = 1
-"""The version of that format."""
 HEATMAP_METRICS = ("settling_time", "overshoot", "iae", "status")
 """The metrics drawn as `DIR/heatmap_<metric>.png` for a two-dimensional grid."""
 _MAXIMIZED = ("min_type_i_margin", "min_type_ii_margin")
+_FOLDER_MESSAGES = {  # for each `rrr3jax.sweep_store.FolderError.reason`
+    "no_manifest": "{folder}: no sweep.json to resume; run without --resume",
+    "different_sweep": "{folder} holds a different sweep (config, grid or options differ: hash "
+    "{found!s:.12} != {wanted!s:.12}); use another --out or run the same command as before",
+    "chunk_size": "--chunk-size {wanted} differs from the resumed sweep's {found}; "
+    "drop --chunk-size",
+    "not_empty": "{folder} exists and is not empty; pass --force to write into it",
+}
 
 
 def add_arguments(parser) -> None:
@@ -146,80 +147,14 @@ def read_samples(path: Path) -> dict[str, np.ndarray]:
     return {name: table[:, k] for k, name in enumerate(names)}
 
 
-def sweep_hash(config, batch, options: dict) -> str:
-    """SHA-256 (64 hex digits) of what decides the results: the config, the batch and
-    the options (`--keep`, `--keep-every`, the dtype)."""
+def _identity(config, batch, recorded: dict):
+    """The `rrr3jax.sweep_store.Identity` of a sweep of `config`: a hash of the config,
+    the batch and `recorded` (`--keep`, `--keep-every`, the dtype), and the config's source."""
     from rrr3jax.config import config_to_dict
+    from rrr3jax.sweep_store import Identity, sweep_hash
 
-    document = dict(
-        config=config_to_dict(config),
-        kind=batch.kind,
-        names=list(batch.names),
-        values=[v.tolist() for v in batch.values],
-        options=options,
-    )
-    text = json.dumps(document, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def _atomic(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _write_json(path: Path, data: dict) -> None:
-    _atomic(path, lambda tmp: Path(tmp).write_text(json.dumps(data, indent=2) + "\n"))
-
-
-def _write_npz(path: Path, arrays: dict) -> None:
-    def write(tmp):
-        with open(tmp, "wb") as file:
-            np.savez(file, **arrays)
-
-    _atomic(path, write)
-
-
-def _write_csv(path, columns: dict[str, np.ndarray]) -> None:
-    table = np.stack([np.asarray(v, float) for v in columns.values()], 1)
-    with open(path, "w", newline="") as file:
-        out = csv.writer(file)
-        out.writerow(columns)
-        out.writerows([[f"{x:.17g}" for x in row] for row in table])
-
-
-def chunk_path(folder: Path, index: int) -> Path:
-    """Where chunk `index` of a sweep in `folder` is written."""
-    return folder / "chunks" / f"chunk_{index:05d}.npz"
-
-
-def _write_chunk(folder: Path, chunk, digest: str) -> None:
-    arrays = dict(start=chunk.start, stop=chunk.stop, hash=np.array(digest))
-    arrays |= {f"metric.{k}": v for k, v in chunk.metrics.items()}
-    arrays |= {f"trajectory.{k}": v for k, v in chunk.trajectories.items()}
-    _write_npz(chunk_path(folder, chunk.index), arrays)
-
-
-def _read_chunk(folder: Path, index: int, digest: str, start: int, stop: int):
-    """`(metrics, trajectories)` of a finished chunk, or None if absent or not this sweep's."""
-    try:
-        with np.load(chunk_path(folder, index), allow_pickle=False) as data:
-            if str(data["hash"]) != digest or (int(data["start"]), int(data["stop"])) != (
-                start,
-                stop,
-            ):
-                return None
-            pick = lambda prefix: {  # noqa: E731
-                k.removeprefix(prefix): data[k] for k in data.files if k.startswith(prefix)
-            }
-            return pick("metric."), pick("trajectory.")
-    except (OSError, ValueError, KeyError):
-        return None
+    digest = sweep_hash(batch, dict(config=config_to_dict(config), options=recorded))
+    return Identity(digest, str(config.source), recorded)
 
 
 def _log_spaced(values: np.ndarray) -> bool:
@@ -341,10 +276,40 @@ def _summary(result, best: str, status_names) -> list[str]:
     return lines
 
 
+def _prepared(args):
+    """The `rrr3jax.sweep_store.StoredSweep` of `args`, checked against `--out`."""
+    from rrr3jax import sweep_store
+    from rrr3jax.simulation import Simulation
+    from rrr3jax.sweep import SweepOptions
+
+    batch = _batch_of(args)
+    keep = tuple(k.strip() for k in args.keep.split(",") if k.strip())
+    config = load(args)
+    sim = Simulation.from_config(config, dtype_of(args))
+    recorded = dict(keep=keep, keep_every=args.keep_every, float32=bool(args.float32))
+    limit = None if args.memory_limit is None else int(args.memory_limit * 2**20)
+    options = SweepOptions(
+        chunk_size=args.chunk_size, memory_limit=limit, keep=keep, keep_every=args.keep_every
+    )
+    try:
+        return sweep_store.prepare(
+            sim,
+            batch,
+            args.out,
+            options,
+            resume=args.resume,
+            force=args.force,
+            identity=_identity(config, batch, recorded),
+        )
+    except sweep_store.FolderError as error:
+        words = _FOLDER_MESSAGES[error.reason]
+        raise ValueError(
+            words.format(folder=error.folder, found=error.found, wanted=error.wanted)
+        ) from None
+
+
 def run(args) -> int:
     """Runs `rrr3jax sweep` on the parsed `args`; returns the exit status (0)."""
-    import dataclasses
-
     import jax
 
     if args.coordinator is not None:
@@ -353,127 +318,32 @@ def run(args) -> int:
             num_processes=args.num_processes,
             process_id=args.process_id,
         )
-    from rrr3jax.cli.common import output_folder
+    from rrr3jax import sweep_store
     from rrr3jax.cli.progress import note, progress_bar
     from rrr3jax.dynamics.base import STATUS_NAMES
-    from rrr3jax.problem import build_problem
-    from rrr3jax.sweep import plan, sweep
 
     writer = jax.process_index() == 0
-    batch = _batch_of(args)
-    keep = tuple(k.strip() for k in args.keep.split(",") if k.strip())
-    config = load(args)
-    problem = build_problem(config, dtype_of(args))
-    options = dict(keep=keep, keep_every=args.keep_every, float32=bool(args.float32))
-    digest = sweep_hash(config, batch, options)
-    folder = Path(args.out)
-    manifest_path = folder / "sweep.json"
-    chunk_size = args.chunk_size
-    if args.resume:
-        if not manifest_path.is_file():
-            raise ValueError(f"{folder}: no sweep.json to resume; run without --resume")
-        manifest = json.loads(manifest_path.read_text())
-        if manifest.get("format") != FORMAT or manifest.get("hash") != digest:
-            raise ValueError(
-                f"{folder} holds a different sweep (config, grid or options differ: hash "
-                f"{str(manifest.get('hash'))[:12]} != {digest[:12]}); use another --out or "
-                "run the same command as before"
-            )
-        if chunk_size is not None and chunk_size != manifest["chunk_size"]:
-            raise ValueError(
-                f"--chunk-size {chunk_size} differs from the resumed sweep's "
-                f"{manifest['chunk_size']}; drop --chunk-size"
-            )
-        chunk_size = manifest["chunk_size"]
-    limit = None if args.memory_limit is None else int(args.memory_limit * 2**20)
-    setup = plan(
-        problem,
-        batch,
-        chunk_size=chunk_size,
-        memory_limit=limit,
-        keep=keep,
-        keep_every=args.keep_every,
-    )
-    size, chunk_size = batch.size, setup.chunk_size
-    bounds = [(c * chunk_size, min((c + 1) * chunk_size, size)) for c in range(setup.num_chunks)]
-    finished = {}
-    if args.resume:
-        for c, (start, stop) in enumerate(bounds):
-            if (data := _read_chunk(folder, c, digest, start, stop)) is not None:
-                finished[c] = data
-    elif writer:
-        output_folder(folder, args.force)
-        for old in (folder / "chunks").glob("chunk_*.npz"):
-            old.unlink()  # of a sweep --force replaces
-    if writer:
-        (folder / "chunks").mkdir(exist_ok=True)
-        manifest = dict(
-            format=FORMAT,
-            format_version=FORMAT_VERSION,
-            hash=digest,
-            config=str(config.source),
-            names=list(batch.names),
-            leaves=[leaf.name for leaf in setup.leaves],
-            kind=batch.kind,
-            shape=list(batch.shape),
-            size=size,
-            chunk_size=chunk_size,
-            num_chunks=setup.num_chunks,
-            options=options,
-            status="running",
-        )
-        _write_json(manifest_path, manifest)
+    stored = _prepared(args)
+    setup, done = stored.plan, len(stored.finished)
     total = setup.num_chunks
     quiet = args.quiet or not writer
-    if finished:
-        note(f"resuming: {len(finished)} of {total} chunks already done", quiet)
-    if len(finished) < total:
+    if done:
+        note(f"resuming: {done} of {total} chunks already done", quiet)
+    if done < total:
         note(
-            f"compiling one program for chunks of {chunk_size} on {len(setup.devices)} device(s)",
+            f"compiling one program for chunks of {setup.chunk_size} on {len(setup.devices)} "
+            "device(s)",
             quiet,
         )
-
-    def on_chunk(chunk):
-        if writer:
-            _write_chunk(folder, chunk, digest)
-        bar.update(1)
-
-    with progress_bar(total, "sweep", "chunk", quiet, initial=len(finished)) as bar:
-        result = sweep(
-            problem,
-            batch,
-            chunk_size=chunk_size,
-            memory_limit=limit,
-            keep=keep,
-            keep_every=args.keep_every,
-            skip_chunks=finished,
-            on_chunk=on_chunk,
-        )
-    metrics = {k: v.copy() for k, v in result.metrics.items()}
-    trajectories = {k: v.copy() for k, v in result.trajectories.items()}
-    for c, (values, kept) in finished.items():
-        start, stop = bounds[c]
-        for k, v in values.items():
-            metrics[k][start:stop] = v
-        for k, v in kept.items():
-            if k not in trajectories:
-                trajectories[k] = np.zeros((size, *v.shape[1:]), v.dtype)
-            trajectories[k][start:stop] = v
-    result = dataclasses.replace(
-        result, metrics=metrics, trajectories=trajectories, computed=np.ones(size, bool)
-    )
+    with progress_bar(total, "sweep", "chunk", quiet, initial=done) as bar:
+        result = stored.run(on_chunk=lambda chunk: bar.update(1))
     if not writer:
         return 0
-    columns = result.columns()
-    meta = json.dumps(dict(manifest, status="complete"))
-    _write_npz(folder / "metrics.npz", columns | dict(metadata=np.array(meta)))
-    _atomic(folder / "metrics.csv", lambda tmp: _write_csv(tmp, columns))
-    written = [folder / "metrics.npz", folder / "metrics.csv"]
-    if trajectories:
-        _write_npz(folder / "trajectories.npz", trajectories)
-        written.append(folder / "trajectories.npz")
+    folder = stored.folder
+    written = [folder / sweep_store.METRICS, folder / sweep_store.TABLE]
+    if result.trajectories:
+        written.append(folder / sweep_store.TRAJECTORIES)
     written += save_heatmaps(folder, result)
-    _write_json(manifest_path, dict(manifest, status="complete"))
     for line in _summary(result, args.best, STATUS_NAMES):
         print(line)
     print(f"wrote {', '.join(str(p) for p in written)}")

@@ -1,4 +1,4 @@
-"""`rrr3jax tune CONFIG --out DIR`: tune the gains of a config by gradient descent.
+"""Command line: `rrr3jax tune CONFIG --out DIR`, gradient tuning of a config's gains.
 
 Differentiates a loss of the simulated response through the simulation with
 respect to the per-joint gains `Kp`, `Kd` (feedback controllers) or the torque
@@ -106,10 +106,13 @@ def add_arguments(parser) -> None:
     add_quiet_argument(parser)
 
 
-def _loss(args, problem):
+def _loss(args, sim, duration: float):
+    """The `Loss` of the weights and settings of `args`; without `--error-scale`, the
+    largest joint step from `sim`'s initial state to its reference at `duration` [s]."""
     import jax.numpy as jnp
 
     from rrr3jax.losses import Loss
+    from rrr3jax.simulation import init
 
     weights = {name: getattr(args, name) for name in WEIGHTS}
     if all(w is None for w in weights.values()):
@@ -117,15 +120,8 @@ def _loss(args, problem):
     weights = {name: 0.0 if w is None else w for name, w in weights.items()}
     scale = args.error_scale
     if scale is None:
-        theta0 = problem.model.observe(
-            problem.params,
-            problem.model.initial_state(
-                problem.params, problem.initial_pose, problem.initial_pose_rate
-            ),
-        ).theta
-        target = problem.reference.joints(
-            problem.params, jnp.asarray(problem.num_steps * problem.dt)
-        ).value
+        theta0 = sim.model.observe(sim.params, init(sim).phase).theta
+        target = sim.reference.joints(sim.params, jnp.asarray(duration)).value
         step = float(jnp.max(jnp.abs(target - theta0)))
         scale = step if step > 1e-9 else 0.01
     return Loss(
@@ -221,8 +217,8 @@ def run(args) -> int:
     from rrr3jax.cli.progress import note, progress_bar
     from rrr3jax.losses import reference_angles
     from rrr3jax.metrics import response_metrics
-    from rrr3jax.problem import build_problem
-    from rrr3jax.tune import evaluate, tune
+    from rrr3jax.simulation import Simulation
+    from rrr3jax.tune import TuneOptions, evaluate, tune
 
     if not args.out.parent.is_dir():
         raise ValueError(
@@ -239,36 +235,35 @@ def run(args) -> int:
             "controller.kind is 'none': nothing to tune; choose pd, pd_gravity, "
             "computed_torque or open_loop"
         )
-    problem = build_problem(config, dtype_of(args))
-    loss = _loss(args, problem)
+    sim = Simulation.from_config(config, dtype_of(args))
+    loss = _loss(args, sim, sim.num_steps * config.simulation.dt)
     tuned_names = dict(gains=(), controller_fields=("torques",)) if kind == "open_loop" else {}
     note(
         f"tuning {', '.join(tuned_names.get('controller_fields', ('kp', 'kd')))} of "
-        f"{config.source} ({kind}, {config.model.kind} model, {problem.num_steps} steps) with "
+        f"{config.source} ({kind}, {config.model.kind} model, {sim.num_steps} steps) with "
         f"{args.optimizer}; loss weights "
         + ", ".join(f"{n} {w:g}" for n, w in loss.weights().items() if w),
         args.quiet,
     )
 
-    def on_iteration(iteration: int, value: float) -> None:
-        bar.set_postfix_str(f"loss {value:.6g}", refresh=False)  # drawn by the update
+    options = TuneOptions(
+        optimizer=args.optimizer,
+        iterations=args.iterations,
+        learning_rate=args.learning_rate,
+        tie_joints=args.tie_joints,
+        positivity=args.positivity,
+        checkpoint=args.checkpoint,
+        gradient=args.gradient,
+        **tuned_names,
+    )
+
+    def on_iteration(record: dict) -> None:
+        bar.set_postfix_str(f"loss {record['loss']:.6g}", refresh=False)  # drawn by the update
         # iteration 0 is the start; L-BFGS reports one more, its last accepted point
-        bar.update(min(iteration + 1, args.iterations) - bar.n)
+        bar.update(min(record["iteration"] + 1, args.iterations) - bar.n)
 
     with progress_bar(args.iterations, "tune", "iteration", args.quiet) as bar:
-        result = tune(
-            problem,
-            loss,
-            optimizer=args.optimizer,
-            iterations=args.iterations,
-            learning_rate=args.learning_rate,
-            tie_joints=args.tie_joints,
-            positivity=args.positivity,
-            checkpoint=args.checkpoint,
-            gradient=args.gradient,
-            callback=on_iteration,
-            **tuned_names,
-        )
+        result = tune(sim, loss, options=options, callback=on_iteration)
     print(
         f"{result.message}: loss {result.initial_loss:.6g} -> {result.loss:.6g} in "
         f"{len(result.history)} iterations, {result.evaluations} evaluations "
@@ -277,13 +272,10 @@ def run(args) -> int:
     folder = output_folder(args.out, args.force)
     start = time.perf_counter()
     responses, summaries = {}, {}
-    for name, gains, controller in (
-        ("before", problem.gains, problem.controller),
-        ("after", result.gains, result.controller),
-    ):
-        trajectories, terms = evaluate(problem, loss, gains, controller)
+    for name, simulation in (("before", sim), ("after", result.simulation)):
+        trajectories, terms = evaluate(simulation, loss)
         one = jax.tree_util.tree_map(lambda a: a[0], trajectories)
-        target = reference_angles(one, problem.reference, problem.params)
+        target = reference_angles(one, sim.reference, sim.params)
         metrics = response_metrics(one, target, band=loss.band)
         responses[name] = (np.asarray(one.theta), np.asarray(one.tau))
         summaries[name] = dict(
@@ -311,7 +303,7 @@ def run(args) -> int:
             for n in ("error_scale", "torque_scale", "band", "settling_target", "limit")
         },
         weights={n: float(w) for n, w in loss.weights().items()},
-        initial_gains=dict(kp=_plain(problem.gains.kp), kd=_plain(problem.gains.kd)),
+        initial_gains=dict(kp=_plain(sim.gains.kp), kd=_plain(sim.gains.kd)),
         tuned_gains=dict(kp=_plain(result.gains.kp), kd=_plain(result.gains.kd)),
         tuned_controller_fields={
             n: _plain(getattr(result.controller, n))

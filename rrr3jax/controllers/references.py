@@ -67,7 +67,7 @@ class PoseSetpoint(NamedTuple):
     Attributes:
       pose_target: (3,) target pose (x [m], y [m], phi [rad]) (deviations from the
         linearization pose for the paper model).
-      theta: (3,) the joint angles at that pose [rad] (see `rrr3jax.problem.build_reference`).
+      theta: (3,) the joint angles at that pose [rad] (see `Simulation.from_config`).
     """
 
     pose_target: Array

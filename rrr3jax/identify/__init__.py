@@ -1,12 +1,20 @@
-"""Identification of the inertial parameters of the 3RRR from trajectories.
+"""Identification: the inertial parameters of the 3RRR from measured trajectories.
 
 Three estimators on one measured (or simulated) trajectory: linear least
 squares on the regressor of the inverse dynamics (the baseline, with the
 identifiable base parameters), equation error (the inverse dynamics against
 the measured torques) and output error (multiple shooting through the
 simulator), the last two by gradient descent with optax on a physically
-consistent parametrization. `identify` runs them; `noise_study` repeats them
-over many noisy copies of a dataset.
+consistent parametrization. `identify(sim, data, options)` runs them on the
+robot and model of a `rrr3jax.simulation.Simulation`, as `IdentifyOptions`
+says; `noise_study` repeats them over many noisy copies of a dataset. A problem
+with the data is a `DataError`, which names the sample at fault.
+
+Examples:
+  >>> from rrr3jax.identify import IdentifyOptions
+  >>> options = IdentifyOptions(estimators=("least_squares", "equation_error"))
+  >>> options.estimators, options.derivative, options.smoothing
+  (('least_squares', 'equation_error'), 'spline', 0.0)
 """
 
 from rrr3jax.identify.api import Estimate as Estimate
@@ -15,6 +23,7 @@ from rrr3jax.identify.api import identify as identify
 from rrr3jax.identify.api import markdown_table as markdown_table
 from rrr3jax.identify.api import physical_table as physical_table
 from rrr3jax.identify.api import relative_errors as relative_errors
+from rrr3jax.identify.data import DataError as DataError
 from rrr3jax.identify.data import Measurements as Measurements
 from rrr3jax.identify.data import Noise as Noise
 from rrr3jax.identify.data import add_noise as add_noise
@@ -28,6 +37,7 @@ from rrr3jax.identify.excitation import excitation_data as excitation_data
 from rrr3jax.identify.excitation import multisine_pose as multisine_pose
 from rrr3jax.identify.least_squares import LeastSquares as LeastSquares
 from rrr3jax.identify.least_squares import least_squares as least_squares
+from rrr3jax.identify.options import IdentifyOptions as IdentifyOptions
 from rrr3jax.identify.physical import Parametrization as Parametrization
 from rrr3jax.identify.physical import default_free as default_free
 from rrr3jax.identify.physical import parametrization as parametrization

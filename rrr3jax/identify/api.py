@@ -1,4 +1,7 @@
-"""`identify`: every estimator on one trajectory, with identifiability and confidence intervals."""
+"""Identification: `identify`, every estimator on one trajectory, with confidence intervals.
+
+The identifiability of the data (regressor rank, base parameters) comes with it, and
+tables of the estimates for reports."""
 
 from __future__ import annotations
 
@@ -10,11 +13,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rrr3jax.config import Config
 from rrr3jax.identify import equation_error, output_error
-from rrr3jax.identify.data import Measurements, Noise, validate_measurements
+from rrr3jax.identify.data import DataError, Measurements, Noise, validate_measurements
 from rrr3jax.identify.least_squares import LeastSquares, least_squares
 from rrr3jax.identify.optimize import fisher, jacobi_scale, propagate, standard_errors
+from rrr3jax.identify.options import ESTIMATORS, IdentifyOptions
 from rrr3jax.identify.physical import Parametrization, parametrization, unidentified
 from rrr3jax.identify.regressor import (
     Identifiability,
@@ -25,9 +28,8 @@ from rrr3jax.identify.regressor import (
 )
 from rrr3jax.identify.samples import Samples, prepare
 from rrr3jax.params import RobotParams
+from rrr3jax.simulation import Simulation
 
-ESTIMATORS = ("least_squares", "equation_error", "output_error")
-"""The estimators `identify` runs, in this order by default."""
 DEFAULT_SIGMA = Noise(theta=1e-4, theta_rate=1e-3, tau=1e-2)
 """Residual weights where the noise of a channel is not given [rad, rad/s, N m]."""
 
@@ -113,7 +115,9 @@ def _base_function(model, report, param):
     return lambda u: matrix @ linear_parameters(model, param.params(u))
 
 
-def _estimate(method, model, report, param, u, jac, residual, known, loss, iterations, gnorm, t0):
+def _estimate(method, setup, u, jac, residual, known, solution, t0) -> Estimate:
+    """An `Estimate` of a gradient estimator at `u` (n,), with its Fisher covariances."""
+    model, report, param = setup.sim.model, setup.report, setup.param
     info = fisher(jac, residual, known)
     n = param.size
     cov_u = info.covariance[:n, :n]
@@ -129,72 +133,174 @@ def _estimate(method, model, report, param, u, jac, residual, known, loss, itera
         base=np.asarray(_base_function(model, report, param)(u)),
         base_standard_errors=standard_errors(cov_base),
         base_covariance=cov_base,
-        loss=float(loss),
-        iterations=int(iterations),
-        gradient_norm=float(gnorm),
+        loss=float(solution.loss),
+        iterations=int(solution.iterations),
+        gradient_norm=float(solution.gradient_norm),
         residual_variance=info.residual_variance,
         seconds=time.perf_counter() - t0,
     )
 
 
-def _sigma(noise: Noise | None) -> tuple[Noise, Noise]:
+def _sigma(noise: Noise) -> tuple[Noise, Noise]:
     """(weights, given): the weights in use and which noise levels were actually given."""
-    given = noise or Noise()
-    weights = Noise(*(g if g > 0 else d for g, d in zip(given, DEFAULT_SIGMA, strict=True)))
-    return weights, given
+    weights = Noise(*(g if g > 0 else d for g, d in zip(noise, DEFAULT_SIGMA, strict=True)))
+    return weights, noise
+
+
+class _Setup(NamedTuple):
+    """What every estimator of one `identify` call shares."""
+
+    sim: Simulation
+    data: Measurements
+    samples: Samples
+    options: IdentifyOptions
+    weights: Noise
+    given: Noise
+    report: Identifiability | None
+    param: Parametrization
+    u0: jax.Array
+    start_jacobian: jax.Array
+
+    @property
+    def tau_sigma(self) -> jax.Array:
+        """() the torque weight [N m], in the robot's dtype."""
+        return jnp.asarray(self.weights.tau, self.sim.params.gravity.dtype)
+
+    @property
+    def torque_noise_known(self) -> bool:
+        """Whether the torque noise alone was given: the torque residuals' exact weights."""
+        given = self.given
+        return given.tau > 0 and given.theta == 0 and given.theta_rate == 0
+
+
+def _check_torques(data: Measurements, options: IdentifyOptions) -> None:
+    needs_torque = [
+        e for e in options.estimators if e != "output_error" or not options.replay_controller
+    ]
+    if data.tau is None and needs_torque:
+        raise DataError(
+            f"no torque columns tau1..3, which {', '.join(needs_torque)} need; add them, or run "
+            "output_error with the config's controller (replay_controller)"
+        )
+
+
+def _least_squares_estimate(setup: _Setup, lsq: LeastSquares, t0: float) -> Estimate:
+    tau = setup.samples.tau
+    weight = setup.weights.tau
+    rss = lsq.residual_rms**2 * tau.size
+    dof = max(tau.size - lsq.identifiability.rank, 1)
+    return Estimate(
+        method="least_squares",
+        names=lsq.identifiability.base_names,
+        values=lsq.base,
+        standard_errors=lsq.standard_errors,
+        params=None,
+        base=lsq.base,
+        base_standard_errors=lsq.standard_errors,
+        base_covariance=lsq.covariance,
+        loss=0.5 * rss / weight**2,
+        iterations=0,
+        gradient_norm=0.0,
+        residual_variance=1.0 if setup.torque_noise_known else rss / weight**2 / dof,
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def _equation_error_estimate(setup: _Setup, t0: float) -> Estimate:
+    model, param, samples = setup.sim.model, setup.param, setup.samples
+    solution = equation_error.solve(
+        model, param, samples, setup.tau_sigma, setup.u0,
+        jacobi_scale(setup.start_jacobian), max_iterations=setup.options.max_iterations,
+    )  # fmt: skip
+    jac = equation_error.jacobian(model, param, samples, setup.tau_sigma, solution.x)
+    residual = equation_error.residuals(model, param, samples, setup.tau_sigma, solution.x)
+    return _estimate(
+        "equation_error", setup, solution.x, jac, residual, setup.torque_noise_known,
+        solution, t0,
+    )  # fmt: skip
+
+
+def _output_error_estimate(
+    setup: _Setup, warm: RobotParams | None, t0: float
+) -> tuple[Estimate, np.ndarray]:
+    """The output-error `Estimate` and the joint angles (N', 3) its segments simulate."""
+    sim, options, param, given = setup.sim, setup.options, setup.param, setup.given
+    dtype = sim.params.gravity.dtype
+    t = setup.data.t
+    segment = max(1, round(options.segment_duration / float(np.median(np.diff(t)))))
+    settings = output_error.Options(
+        segment, options.substeps, options.control, options.replay_controller
+    )
+    shots = output_error.shooting(setup.samples, segment, options.substeps, options.control)
+    weights = output_error.Weights(
+        jnp.asarray(setup.weights.theta, dtype),
+        jnp.asarray(setup.weights.theta_rate, dtype),
+        jnp.asarray(options.continuity_weight, dtype),
+    )
+    start, first = setup.u0, "parameters"
+    if warm is not None:
+        # Within a factor 20 of the prior: on noisy data the equation error can
+        # drive a mass to its bound at zero, where the simulation degenerates.
+        start, first = jnp.clip(param.raw(warm), -np.log(20.0), np.log(20.0)), "states"
+    z0 = jnp.concatenate([start, jnp.zeros(shots.theta.shape[0] * 6, dtype)])
+    solution, residual, jac, theta = output_error.solve(
+        sim, param, shots, weights, z0, options=settings, first=first
+    )
+    rate_measured = setup.data.theta_rate is not None
+    known = given.theta > 0 and (given.theta_rate > 0 or not rate_measured) and given.tau == 0
+    u = jnp.asarray(solution.x[: param.size])
+    estimate = _estimate("output_error", setup, u, jac, residual, known, solution, t0)
+    fit = np.concatenate([np.asarray(theta[:, :-1]).reshape(-1, 3), np.asarray(theta[-1, -1:])])
+    return estimate, fit
+
+
+def _prepare(sim: Simulation, data: Measurements, options: IdentifyOptions) -> _Setup:
+    """Validates the data and builds what the estimators share (raising before any runs)."""
+    data = validate_measurements(data)
+    _check_torques(data, options)
+    model, prior = sim.model, sim.params
+    if "least_squares" in options.estimators:
+        linear_names(model)  # raises where the model is not linear in its parameters
+    samples = prepare(
+        model, prior, data, sim.initial.pose, method=options.derivative,
+        smoothing=options.smoothing,
+    )  # fmt: skip
+    weights, given = _sigma(options.noise)
+    param = parametrization(model, prior, options.free)
+    dtype = prior.gravity.dtype
+    initial = options.initial
+    u0 = param.raw(initial) if initial is not None else jnp.zeros(param.size, dtype)
+    tau_sigma = jnp.asarray(weights.tau, dtype)
+    start_jacobian = equation_error.jacobian(model, param, samples, tau_sigma, u0)
+    blind = unidentified(param.names(), start_jacobian)
+    if blind:
+        raise DataError(
+            "the free parameters are not separately identifiable from these data: "
+            f"{'; '.join(blind)} leaves the torques unchanged; fix one of each (pass fewer "
+            "free fields) or excite the robot more"
+        )
+    return _Setup(sim, data, samples, options, weights, given, None, param, u0, start_jacobian)
 
 
 def identify(
-    config: Config,
+    sim: Simulation,
     data: Measurements,
+    options: IdentifyOptions = IdentifyOptions(),  # noqa: B008 (frozen, immutable)
     *,
-    estimators=ESTIMATORS,
-    free=None,
-    noise: Noise | None = None,
-    derivative: str = "spline",
-    smoothing=0.0,
-    segment_duration: float = 0.1,
-    substeps: int = 1,
-    control: str = "continuous",
-    replay_controller: bool = False,
-    continuity_weight: float = 1.0,
-    initial: RobotParams | None = None,
-    warm_start: bool = True,
-    max_iterations: int = 400,
-    source: str = "<arrays>",
-    csv_rows: bool = False,
     callback: Callable[[str, Estimate], None] | None = None,
 ) -> Identification:
-    """Estimates the inertial parameters of `config`'s model from a trajectory.
+    """Estimates the inertial parameters of `sim`'s robot from a measured trajectory.
 
     Args:
-      config: the robot (geometry, gravity, working modes, prior inertia: the
-        starting point and the value of every parameter not estimated), its
-        model (full or paper) and, for `replay_controller`, its controller.
-      data: the measured trajectory (validated again here).
-      estimators: any of "least_squares" (linear, closed form), "equation_error"
-        (inverse dynamics vs measured torque) and "output_error" (multiple
-        shooting through the simulator).
-      free: `Inertia` field names the gradient estimators estimate (default:
-        `physical.default_free(model)`).
-      noise: measurement noise standard deviations; where given (> 0), the
-        residuals are weighted by them and the covariances use them; otherwise
-        the noise level is estimated from the residuals.
-      derivative, smoothing: how missing rates and accelerations are computed
-        (`rrr3jax.identify.data.derivatives`).
-      segment_duration: output-error segment length [s].
-      substeps, control: output-error replay (see `output_error`).
-      replay_controller: output error drives the model with the config's
-        controller in closed loop instead of the measured torques.
-      continuity_weight: weight of the multiple-shooting continuity penalties.
-      initial: starting robot of the gradient estimators (default: the config's).
-      warm_start: start the output error from the equation-error estimate when
-        both run (each log-parametrized value clipped to within a factor 20 of
-        the prior; the linear ones to 20 scales).
-      max_iterations: L-BFGS iterations at most, per estimator.
-      source: what the data came from, named in error messages (e.g. the CSV's path).
-      csv_rows: error messages name CSV rows (the header is row 1) rather than
-        sample indices.
+      sim: the robot and its model: `sim.params` (geometry, gravity, working modes;
+        its inertia is the prior, the starting point and the value of every
+        parameter not estimated), `sim.model` (full or paper), `sim.initial.pose`
+        (near the first sample, for forward kinematics), `sim.integrator` (the
+        output error's) and, for `options.replay_controller`, the closed loop
+        (controller, gains, reference, torque limit). Its step count, step and
+        sampling are not used: the output error simulates at the data's samples.
+      data: the measured trajectory (validated here).
+      options: which estimators run, on what, weighted how (`IdentifyOptions`).
       callback: called on the host after each estimator, in order, as
         `callback(method, estimate)`; None for none. Prints nothing itself.
 
@@ -202,121 +308,36 @@ def identify(
       The `Identification`: the estimates, identifiability and fits.
 
     Raises:
-      ValueError: for bad data (naming the row and column), an unknown estimator,
-        torques missing where an estimator needs them, or free parameters the
-        data cannot separate (naming the combination).
+      DataError: for bad data (naming the sample and column), torques missing where
+        an estimator needs them, or free parameters the data cannot separate
+        (naming the combination); `error.at(path, csv_rows=True)` names a file's
+        rows instead.
+      ValueError: for a model without the linear structure least squares needs, or
+        free fields the model does not have.
     """
-    unknown = [e for e in estimators if e not in ESTIMATORS]
-    if unknown or not estimators:
-        raise ValueError(f"unknown estimator(s) {unknown}: choose from {', '.join(ESTIMATORS)}")
-    data = validate_measurements(data, source, csv_rows)
-    needs_torque = [e for e in estimators if e != "output_error" or not replay_controller]
-    if data.tau is None and needs_torque:
-        raise ValueError(
-            f"{source}: no torque columns tau1..3, which {', '.join(needs_torque)} need; add "
-            "them, or run output_error with the config's controller (replay_controller)"
-        )
-    from rrr3jax.problem import build_problem
-
-    problem = build_problem(config, config.params.gravity.dtype)
-    model, prior = problem.model, problem.params
-    if "least_squares" in estimators:
-        linear_names(model)  # raises where the model is not linear in its parameters
-    samples = prepare(
-        model, prior, data, problem.initial_pose, method=derivative, smoothing=smoothing,
-        source=source, csv_rows=csv_rows,
-    )  # fmt: skip
-    weights, given = _sigma(noise)
+    setup = _prepare(sim, data, options)
+    model, samples = sim.model, setup.samples
     linear = not is_paper(model) or model.reading == "eq31"
-    ls_known = given.tau > 0 and given.theta == 0 and given.theta_rate == 0
-    lsq = least_squares(model, prior, samples, given.tau if ls_known else None) if linear else None
-    report = lsq.identifiability if linear else None
-    param = parametrization(model, prior, free)
-    tau_sigma = jnp.asarray(weights.tau, prior.gravity.dtype)
-    u0 = param.raw(initial) if initial is not None else jnp.zeros(param.size, prior.gravity.dtype)
-    start_jacobian = equation_error.jacobian(model, param, samples, tau_sigma, u0)
-    blind = unidentified(param.names(), start_jacobian)
-    if blind:
-        raise ValueError(
-            f"{source}: the free parameters are not separately identifiable from these data: "
-            f"{'; '.join(blind)} leaves the torques unchanged; fix one of each (pass fewer "
-            "free fields) or excite the robot more"
-        )
+    lsq = None
+    if linear:
+        known = setup.given.tau if setup.torque_noise_known else None
+        lsq = least_squares(model, sim.params, samples, known)
+        setup = setup._replace(report=lsq.identifiability)
     estimates, fit = {}, {}
-    rate_measured = data.theta_rate is not None
-    for method in estimators:
+    for method in options.estimators:
         t0 = time.perf_counter()
         if method == "least_squares":
-            rss = lsq.residual_rms**2 * samples.tau.size
-            estimates[method] = Estimate(
-                method=method,
-                names=lsq.identifiability.base_names,
-                values=lsq.base,
-                standard_errors=lsq.standard_errors,
-                params=None,
-                base=lsq.base,
-                base_standard_errors=lsq.standard_errors,
-                base_covariance=lsq.covariance,
-                loss=0.5 * rss / weights.tau**2,
-                iterations=0,
-                gradient_norm=0.0,
-                residual_variance=1.0 if ls_known else rss / weights.tau**2 / max(
-                    samples.tau.size - lsq.identifiability.rank, 1),
-                seconds=time.perf_counter() - t0,
-            )  # fmt: skip
+            estimates[method] = _least_squares_estimate(setup, lsq, t0)
         elif method == "equation_error":
-            solution = equation_error.solve(
-                model, param, samples, tau_sigma, u0, jacobi_scale(start_jacobian),
-                max_iterations=max_iterations,
-            )  # fmt: skip
-            jac = equation_error.jacobian(model, param, samples, tau_sigma, solution.x)
-            residual = equation_error.residuals(model, param, samples, tau_sigma, solution.x)
-            known = given.tau > 0 and given.theta == 0 and given.theta_rate == 0
-            estimates[method] = _estimate(
-                method, model, report, param, solution.x, jac, residual, known, solution.loss,
-                solution.iterations, solution.gradient_norm, t0,
-            )  # fmt: skip
-            fit[method] = None
+            estimates[method], fit[method] = _equation_error_estimate(setup, t0), None
         else:
-            segment = max(1, round(segment_duration / float(np.median(np.diff(data.t)))))
-            options = output_error.Options(segment, substeps, problem.integrator, control)
-            shots = output_error.shooting(samples, segment, substeps, control, source)
-            dtype = prior.gravity.dtype
-            ow = output_error.Weights(
-                jnp.asarray(weights.theta, dtype),
-                jnp.asarray(weights.theta_rate, dtype),
-                jnp.asarray(continuity_weight, dtype),
-            )
-            replay = None
-            if replay_controller:
-                replay = output_error.Replay(
-                    problem.controller, prior, problem.gains, problem.reference,
-                    problem.actuation.torque_limit,
-                )  # fmt: skip
-            start, first = u0, "parameters"
-            if warm_start and "equation_error" in estimates:
-                # Within a factor 20 of the prior: on noisy data the equation error can
-                # drive a mass to its bound at zero, where the simulation degenerates.
-                warm = param.raw(estimates["equation_error"].params)
-                start, first = jnp.clip(warm, -np.log(20.0), np.log(20.0)), "states"
-            z0 = jnp.concatenate([start, jnp.zeros(shots.theta.shape[0] * 6, dtype)])
-            solution, residual, jac, theta = output_error.solve(
-                model, param, shots, ow, z0, replay, options=options, first=first
-            )
-            known = (
-                given.theta > 0 and (given.theta_rate > 0 or not rate_measured) and given.tau == 0
-            )
-            u = jnp.asarray(solution.x[: param.size])
-            estimates[method] = _estimate(
-                method, model, report, param, u, jac, residual, known, solution.loss,
-                solution.iterations, solution.gradient_norm, t0,
-            )  # fmt: skip
-            fit[method] = np.concatenate(
-                [np.asarray(theta[:, :-1]).reshape(-1, 3), np.asarray(theta[-1, -1:])]
-            )
+            warm = None
+            if options.warm_start and "equation_error" in estimates:
+                warm = estimates["equation_error"].params
+            estimates[method], fit[method] = _output_error_estimate(setup, warm, t0)
         if callback is not None:
             callback(method, estimates[method])
-    return Identification(model, samples, report, param, estimates, lsq, fit)
+    return Identification(model, samples, setup.report, setup.param, estimates, lsq, fit)
 
 
 def relative_errors(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
@@ -376,6 +397,7 @@ __all__ = [
     "ESTIMATORS",
     "Estimate",
     "Identification",
+    "IdentifyOptions",
     "identify",
     "markdown_table",
     "physical_table",

@@ -1,4 +1,4 @@
-"""Measured trajectories for identification: CSV in, validated arrays out, and their derivatives.
+"""Identification: measured trajectories, CSV in, validated arrays out, and derivatives.
 
 A trajectory is a CSV with a header row and one sample a row: `t`,
 `theta1..3` [s, rad], and optionally `thetadot1..3` [rad/s], `thetaddot1..3`
@@ -6,7 +6,9 @@ A trajectory is a CSV with a header row and one sample a row: `t`,
 columns that `rrr3jax simulate --csv` writes are accepted and ignored, so its
 output can be identified directly; any other column is an error. Every
 problem raises a one-line `ValueError` naming the file, the row (the line of
-the file, the header being row 1) and the column.
+the file, the header being row 1) and the column. A problem found in arrays
+(by `validate_measurements`, or later by the estimators) is a `DataError`
+naming the sample; `DataError.at` names the file and row instead.
 """
 
 from __future__ import annotations
@@ -52,47 +54,74 @@ class Measurements(NamedTuple):
     tau: np.ndarray | None = None
 
 
-def _where(source: str, index: int, column: str, csv_rows: bool) -> str:
-    row = f"row {index + 2}" if csv_rows else f"sample {index}"
-    return f"{source}: {row}, column {column}"
+class DataError(ValueError):
+    """A problem with measured data, at one sample where it has one.
+
+    Its message names the data `source` and, where the problem is at a sample, the
+    sample by index (`sample 6`) or, with `csv_rows`, the CSV row (the header being
+    row 1, so sample 6 is row 8) and the column.
+
+    Attributes:
+      problem: what is wrong, and how to fix it.
+      sample: index of the sample at fault, or None for the data as a whole.
+      column: the column(s) at fault ("column t", "columns theta1-theta3"), with `sample`.
+      source: what the data is called ("<arrays>", a file name).
+      csv_rows: whether the sample is named as a CSV row.
+    """
+
+    def __init__(
+        self,
+        problem: str,
+        sample: int | None = None,
+        column: str | None = None,
+        *,
+        source: str = "<arrays>",
+        csv_rows: bool = False,
+    ):
+        self.problem, self.sample, self.column = problem, sample, column
+        self.source, self.csv_rows = source, csv_rows
+        if sample is None:
+            message = f"{source}: {problem}"
+        else:
+            row = f"row {sample + 2}" if csv_rows else f"sample {sample}"
+            message = f"{source}: {row}, {column}: {problem}"
+        super().__init__(message)
+
+    def at(self, source: str, csv_rows: bool = False) -> DataError:
+        """The same problem, named for a reader of the file `source` (its CSV rows with
+        `csv_rows`)."""
+        return DataError(self.problem, self.sample, self.column, source=source, csv_rows=csv_rows)
 
 
-def validate_measurements(
-    data: Measurements, source: str = "<arrays>", csv_rows: bool = False
-) -> Measurements:
+def validate_measurements(data: Measurements) -> Measurements:
     """Checks shapes, finiteness and times; returns float64 copies.
 
     Args:
       data: the trajectory, arrays of any float type.
-      source: what the data is called in messages (a file name).
-      csv_rows: name CSV rows (the header being row 1) instead of sample indices.
 
     Raises:
-      ValueError: naming the sample (or CSV row) and column of the first problem:
-        a wrong shape, a value that is not finite, times that do not increase
-        strictly (unsorted or repeated), or fewer than `MIN_SAMPLES` samples.
+      DataError: naming the sample and column of the first problem: a wrong shape,
+        a value that is not a finite number, times that do not increase strictly
+        (unsorted or repeated), or fewer than `MIN_SAMPLES` samples.
     """
     t = np.asarray(data.t, float)
     if t.ndim != 1:
-        raise ValueError(f"{source}: t must be one-dimensional (N,), got shape {t.shape}")
+        raise DataError(f"t must be one-dimensional (N,), got shape {t.shape}")
     if t.shape[0] < MIN_SAMPLES:
-        raise ValueError(
-            f"{source}: {t.shape[0]} samples are too few to identify from; give at least "
-            f"{MIN_SAMPLES}"
+        raise DataError(
+            f"{t.shape[0]} samples are too few to identify from; give at least {MIN_SAMPLES}"
         )
     arrays = {"t": t}
     for field in GROUPS:
         value = getattr(data, field)
         if value is None:
             if field == "theta":
-                raise ValueError(f"{source}: theta is required (columns theta1, theta2, theta3)")
+                raise DataError("theta is required (columns theta1, theta2, theta3)")
             arrays[field] = None
             continue
         value = np.asarray(value, float)
         if value.shape != (t.shape[0], 3):
-            raise ValueError(
-                f"{source}: {field} must have shape ({t.shape[0]}, 3) like t, got {value.shape}"
-            )
+            raise DataError(f"{field} must have shape ({t.shape[0]}, 3) like t, got {value.shape}")
         arrays[field] = value
     for name, value in arrays.items():
         if value is None:
@@ -103,18 +132,18 @@ def validate_measurements(
             index = int(np.argmax(bad.any(1)))
             k = int(np.argmax(bad[index]))
             column = name if value.ndim == 1 else GROUPS[name][k]
-            raise ValueError(
-                f"{_where(source, index, column, csv_rows)}: {float(table[index, k])} is not a "
-                "finite number"
+            raise DataError(
+                f"{float(table[index, k])} is not a finite number", index, f"column {column}"
             )
     steps = np.diff(t)
     if np.any(steps <= 0):
         index = int(np.argmax(steps <= 0)) + 1
         what = "repeats" if steps[index - 1] == 0 else "is before"
-        raise ValueError(
-            f"{_where(source, index, 't', csv_rows)}: t = {t[index]:.9g} s {what} the previous "
-            f"time {t[index - 1]:.9g} s; times must increase strictly (sort the rows and drop "
-            "repeated ones)"
+        raise DataError(
+            f"t = {t[index]:.9g} s {what} the previous time {t[index - 1]:.9g} s; times must "
+            "increase strictly (sort the rows and drop repeated ones)",
+            index,
+            "column t",
         )
     return Measurements(**arrays)
 
@@ -194,7 +223,10 @@ def read_measurements(path: str | Path) -> Measurements:
         theta_accel=group("theta_accel"),
         tau=group("tau"),
     )
-    return validate_measurements(data, str(path), csv_rows=True)
+    try:
+        return validate_measurements(data)
+    except DataError as error:
+        raise error.at(str(path), csv_rows=True) from None
 
 
 def write_measurements(path: str | Path, data: Measurements) -> None:

@@ -1,4 +1,4 @@
-"""Equation-error identification: match the inverse dynamics to the measured torques.
+"""Identification: equation error, the inverse dynamics matched to the measured torques.
 
 At each sample the model's joint-space inverse dynamics
 (`reduced.torque_for_joint_acceleration` through `model.inverse_dynamics`)

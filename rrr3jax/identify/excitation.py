@@ -1,4 +1,4 @@
-"""Excitation trajectories for identification: a multi-sine of the platform pose.
+"""Identification: excitation trajectories, a multi-sine of the platform pose.
 
 A sum of harmonics of one base frequency with Schroeder phases (a low crest
 factor: every harmonic at full amplitude without large peaks), around a pose
@@ -159,25 +159,25 @@ def excitation_data(
     from rrr3jax.controllers import ComputedTorque, Gains
     from rrr3jax.dynamics.base import STATUS_NAMES
     from rrr3jax.identify.data import Measurements
-    from rrr3jax.simulate import ideal_actuation, simulate
+    from rrr3jax.simulation import InitialState, Simulation, ideal_actuation, simulate
 
     dtype = params.gravity.dtype
     start = reference.pose(params, jnp.zeros((), dtype))
     kp, kd = gains
-    trajectory = simulate(
-        model,
-        ComputedTorque(model, space),
-        params,
-        Gains(jnp.full(3, kp, dtype), jnp.full(3, kd, dtype)),
-        reference,
-        start.value,
-        start.rate,
-        ideal_actuation(dtype),
-        dt,
+    sim = Simulation(
+        model=model,
+        controller=ComputedTorque(model, space),
+        params=params,
+        gains=Gains(jnp.full(3, kp, dtype), jnp.full(3, kd, dtype)),
+        reference=reference,
+        initial=InitialState(start.value, start.rate),
+        actuation=ideal_actuation(dtype),
+        dt=jnp.asarray(dt, dtype),
         num_steps=round(duration / dt),
         save_every=save_every,
         integrator=integrator,
     )
+    trajectory = simulate(sim)
     status = np.asarray(trajectory.status)
     if np.any(status != 0):
         first = int(np.argmax(status != 0))

@@ -1,4 +1,4 @@
-"""The linear least-squares baseline: `tau = Y_base beta`, solved in closed form.
+"""Identification: the linear least-squares baseline, `tau = Y_base beta` in closed form.
 
 The stacked regressor of the measured motion (see `regressor`) is reduced to
 its independent columns, which determine the base parameters `beta`; their

@@ -1,4 +1,4 @@
-"""Weighted nonlinear least squares with optax's L-BFGS, and its Fisher information.
+"""Identification: weighted nonlinear least squares (optax's L-BFGS), Fisher information.
 
 An estimator gives `residuals(u) -> (m,)`, already divided by the noise
 standard deviation of each measurement; the loss is `sum(r^2) / 2`, divided by

@@ -1,4 +1,4 @@
-"""Output-error identification by multiple shooting through `rrr3jax.simulate.rollout`.
+"""Identification: output error, multiple shooting through `rrr3jax.simulation.rollout`.
 
 The record is cut into S segments of L sample intervals. Each segment is
 simulated from its own initial joint state, a free variable that starts at
@@ -6,7 +6,7 @@ the measured one: for the full model the pose at a segment start is the
 forward kinematics of its joint angles, from the measured pose (the previous
 one of the FK sweep) as guess, and its twist follows from `Jx Xdot = Jq
 thetadot`. The input is the measured torque replayed by an `OpenLoop`
-controller (or the config's own controller in closed loop). The residuals are
+controller (or the simulation's own controller in closed loop). The residuals are
 the simulated minus the measured joint angles (and rates, where measured) at
 every sample, divided by their noise level, plus continuity penalties that
 tie the end of each segment to the start of the next. Short segments keep the
@@ -34,6 +34,7 @@ from jax import Array
 from rrr3jax.controllers.base import Gains
 from rrr3jax.controllers.open_loop import OpenLoop
 from rrr3jax.controllers.references import JointSetpoint
+from rrr3jax.identify.data import DataError
 from rrr3jax.identify.optimize import Solution, levenberg_marquardt, minimize
 from rrr3jax.identify.physical import Parametrization
 from rrr3jax.identify.regressor import is_paper
@@ -42,7 +43,7 @@ from rrr3jax.kinematics.fk import forward_kinematics
 from rrr3jax.kinematics.jacobians import pose_rate
 from rrr3jax.params import RobotParams
 from rrr3jax.safe_math import unwrap_near
-from rrr3jax.simulate import Actuation, rollout
+from rrr3jax.simulation import InitialState, Simulation, ideal_actuation, rollout
 
 CONTROL = ("continuous", "sampled")
 
@@ -72,24 +73,6 @@ class Shooting(NamedTuple):
     start_time: Array
     dt: Array
     rate_measured: Array
-
-
-class Replay(NamedTuple):
-    """The config's closed loop, for replaying a controller instead of measured torques.
-
-    Attributes:
-      controller: any controller; it sees `params` (the nominal robot it was tuned
-        on), not the parameters being estimated.
-      params: the nominal robot.
-      gains: its gains. reference: its reference (times from the record's start).
-      torque_limit: (3,) saturation [N m].
-    """
-
-    controller: object
-    params: RobotParams
-    gains: Gains
-    reference: object
-    torque_limit: Array
 
 
 @jax.tree_util.register_dataclass
@@ -145,11 +128,7 @@ def upsample_torques(tau: Array, factor: int) -> Array:
 
 
 def shooting(
-    samples: Samples,
-    segment_samples: int,
-    substeps: int = 1,
-    control: str = "continuous",
-    source: str = "<arrays>",
+    samples: Samples, segment_samples: int, substeps: int = 1, control: str = "continuous"
 ) -> Shooting:
     """Cuts `samples` into segments of `segment_samples` intervals for multiple shooting.
 
@@ -161,15 +140,15 @@ def shooting(
       substeps: integrator steps a sample interval.
       control: "continuous" (torques resampled at the stage times) or "sampled"
         (each held over its interval); see the module docstring.
-      source: what the data is called in messages.
 
     Returns:
       The `Shooting`.
 
     Raises:
-      ValueError: for an unknown control mode, sampled control with substeps,
-        non-uniform sample times (naming the row), or a record shorter than one
-        segment.
+      ValueError: for an unknown control mode, sampled control with substeps, or
+        counts that are not positive.
+      DataError: for non-uniform sample times (naming the sample) or a record
+        shorter than one segment.
     """
     if control not in CONTROL:
         raise ValueError(f"unknown control {control!r}: choose one of {', '.join(CONTROL)}")
@@ -187,16 +166,16 @@ def shooting(
     uneven = np.abs(steps - dt) > 1e-6 * dt
     if np.any(uneven):
         row = int(np.argmax(uneven)) + 1
-        raise ValueError(
-            f"{source}: sample {row} (t = {t[row]:.9g} s): output error needs a uniform sample "
-            f"interval (the median is {dt:.6g} s, this one {steps[row - 1]:.6g} s); resample the "
-            "record or use the equation error"
+        raise DataError(
+            f"sample {row} (t = {t[row]:.9g} s): output error needs a uniform sample interval "
+            f"(the median is {dt:.6g} s, this one {steps[row - 1]:.6g} s); resample the record "
+            "or use the equation error"
         )
     count = (t.size - 1) // segment_samples
     if count < 1:
-        raise ValueError(
-            f"{source}: {t.size} samples do not fill one segment of {segment_samples} intervals; "
-            "shorten the segments"
+        raise DataError(
+            f"{t.size} samples do not fill one segment of {segment_samples} intervals; shorten "
+            "the segments"
         )
     starts = np.arange(count) * segment_samples
     window = starts[:, None] + np.arange(segment_samples + 1)
@@ -221,72 +200,88 @@ def shooting(
 
 
 class Options(NamedTuple):
-    """Static settings of the segment simulations.
+    """Static settings of the segment simulations (the integrator is the simulation's).
 
     Attributes:
       segment_samples: L, sample intervals a segment.
       substeps: integrator steps a sample interval.
-      integrator: a name of `rrr3jax.integrators`.
       control: "continuous" or "sampled" (see the module docstring).
+      replay_controller: drive each segment with the simulation's controller in
+        closed loop instead of the measured torques.
     """
 
     segment_samples: int
     substeps: int = 1
-    integrator: str = "rk4"
     control: str = "continuous"
+    replay_controller: bool = False
+
+
+def segment_simulation(
+    sim: Simulation, params, pose, twist, times, torques, start_time, dt, options: Options
+) -> Simulation:
+    """The `Simulation` of one segment: `sim`'s model and integrator from a start state.
+
+    Args:
+      sim: the nominal closed loop (its model and integrator; with
+        `options.replay_controller` also its controller, which sees `sim.params`,
+        the robot it was tuned on, gains, reference and torque limit).
+      params: the robot being estimated.
+      pose, twist: (3,) the segment's initial platform state.
+      times, torques: (K,) [s] from the segment start and (K, 3) [N m], the torques
+        replayed open loop.
+      start_time: () the segment's start in the record [s] (for the controller).
+      dt: () sample interval [s].
+      options: the static `Options`.
+    """
+    dtype = pose.dtype
+    if options.replay_controller:
+        controller = _Shifted(sim.controller, sim.params, start_time)
+        gains, reference = sim.gains, sim.reference
+        actuation = ideal_actuation(dtype)._replace(torque_limit=sim.actuation.torque_limit)
+    else:
+        controller = OpenLoop(times, torques)
+        gains = Gains(jnp.zeros(3, dtype), jnp.zeros(3, dtype))
+        reference, actuation = JointSetpoint(jnp.zeros(3, dtype)), ideal_actuation(dtype)
+    return sim.replace(
+        controller=controller,
+        params=params,
+        gains=gains,
+        reference=reference,
+        initial=InitialState(pose, twist),
+        actuation=actuation,
+        dt=dt / options.substeps,
+        num_steps=options.segment_samples * options.substeps,
+        save_every=options.substeps,
+        control=options.control,
+        checkpoint=False,
+    )
 
 
 def simulate_segment(
-    model, params, theta0, rate0, guess, times, torques, start_time, dt, options, replay=None
+    sim: Simulation, params, theta0, rate0, guess, times, torques, start_time, dt, options
 ):
     """Joint angles and rates (L + 1, 3) each simulated from one segment's initial joint state.
 
     Args:
-      model: the dynamics model.
+      sim: the nominal closed loop (see `segment_simulation`).
       params: the robot being estimated.
       theta0, rate0: (3,) the segment's initial joint angles [rad] and rates [rad/s].
       guess: (3,) pose near the start, for forward kinematics (full model).
-      times, torques: (K,) [s] from the segment start and (K, 3) [N m], the torques
-        replayed open loop.
-      start_time: () the segment's start in the record [s] (for `replay`).
-      dt: () sample interval [s].
-      options: the static `Options`.
-      replay: a `Replay` to run the config's controller instead, or None.
+      times, torques, start_time, dt, options: as for `segment_simulation`.
 
     Returns:
       `(theta, theta_rate)`, absolute joint angles [rad] and rates [rad/s].
     """
-    dtype = theta0.dtype
+    model = sim.model
     if is_paper(model):
         theta_lin, pose_lin, jac = model.linearization(params)
-        deviation = unwrap_near(theta0 - theta_lin, jnp.zeros(3, dtype))
+        deviation = unwrap_near(theta0 - theta_lin, jnp.zeros(3, theta0.dtype))
         pose, twist = pose_lin + jac @ deviation, jac @ rate0
     else:
         pose = forward_kinematics(params.geometry, theta0, guess).pose
         twist = pose_rate(params.geometry, pose, theta0, rate0)
-    if replay is None:
-        controller = OpenLoop(times, torques)
-        gains = Gains(jnp.zeros(3, dtype), jnp.zeros(3, dtype))
-        reference, limit = JointSetpoint(jnp.zeros(3, dtype)), jnp.full(3, jnp.inf, dtype)
-    else:
-        controller = _Shifted(replay.controller, replay.params, start_time)
-        gains, reference, limit = replay.gains, replay.reference, replay.torque_limit
-    actuation = Actuation(limit, jnp.zeros(3, dtype), jax.random.key_data(jax.random.key(0)))
-    trajectory = rollout(
-        model,
-        controller,
-        params,
-        gains,
-        reference,
-        pose,
-        twist,
-        actuation,
-        dt / options.substeps,
-        num_steps=options.segment_samples * options.substeps,
-        save_every=options.substeps,
-        integrator=options.integrator,
-        control="sampled" if options.control == "sampled" else "continuous",
-    )
+    segment = segment_simulation(sim, params, pose, twist, times, torques, start_time, dt, options)
+    trajectory = rollout(segment)
     theta = trajectory.theta
     if is_paper(model):
         theta = theta + theta_lin
@@ -320,12 +315,12 @@ def _sigmas(weights: Weights) -> Array:
     return jnp.concatenate([jnp.full(3, weights.theta), jnp.full(3, weights.theta_rate)])
 
 
-def _segment_outputs(model, options, parametrization, weights, replay, segment, u, offset):
+def _segment_outputs(sim, options, parametrization, weights, segment, u, offset):
     """Simulated `[theta, thetadot]` (L + 1, 6) of one segment (a `Shooting` without
     its segment axis), started at the measured state plus `offset * sigma`."""
     start = jnp.concatenate([segment.start_theta, segment.start_rate]) + _sigmas(weights) * offset
     theta, rate = simulate_segment(
-        model,
+        sim,
         parametrization.params(u),
         start[:3],
         start[3:],
@@ -335,7 +330,6 @@ def _segment_outputs(model, options, parametrization, weights, replay, segment, 
         segment.start_time,
         segment.dt,
         options,
-        replay,
     )
     return jnp.concatenate([unwrap_near(theta, segment.theta), rate], -1)
 
@@ -359,21 +353,21 @@ def _residuals(outputs, data, weights, offsets):
     return output, continuity
 
 
-def _outputs(model, options, parametrization, data, weights, replay, z):
+def _outputs(sim, options, parametrization, data, weights, z):
     u, offsets = split(parametrization, z, data.theta.shape[0])
-    one = functools.partial(_segment_outputs, model, options, parametrization, weights, replay, u=u)
+    one = functools.partial(_segment_outputs, sim, options, parametrization, weights, u=u)
     return jax.vmap(lambda segment, offset: one(segment, offset=offset), (_SEGMENT_AXES, 0))(
         data, offsets
     )
 
 
-def residuals(model, options, parametrization, data: Shooting, weights: Weights, replay, z):
+def residuals(sim: Simulation, options, parametrization, data: Shooting, weights: Weights, z):
     """Weighted output and continuity residuals (flat) at `z = (u, offsets)` (n + 6 S,).
 
     Returns:
       (S (L + 1) 6 + (S - 1) 6,) the output residuals, then the continuity residuals.
     """
-    outputs = _outputs(model, options, parametrization, data, weights, replay, z)
+    outputs = _outputs(sim, options, parametrization, data, weights, z)
     output, continuity = _residuals(
         outputs, data, weights, split(parametrization, z, data.theta.shape[0])[1]
     )
@@ -381,7 +375,7 @@ def residuals(model, options, parametrization, data: Shooting, weights: Weights,
 
 
 @functools.partial(jax.jit, static_argnames=("options",))
-def evaluate(model, parametrization, data, weights, z, replay=None, *, options: Options):
+def evaluate(sim: Simulation, parametrization, data, weights, z, *, options: Options):
     """Residuals (m,), their Jacobian (m, n + 6 S) and the simulated angles (S, L + 1, 3).
 
     The Jacobian is built from per-segment forward-mode sensitivities: a segment
@@ -393,9 +387,7 @@ def evaluate(model, parametrization, data, weights, z, replay=None, *, options: 
 
     def one(segment, offset):
         def outputs(x):
-            out = _segment_outputs(
-                model, options, parametrization, weights, replay, segment, x[:n], x[n:]
-            )
+            out = _segment_outputs(sim, options, parametrization, weights, segment, x[:n], x[n:])
             return out, out
 
         return jax.jacfwd(outputs, has_aux=True)(jnp.concatenate([u, offset]))
@@ -430,12 +422,11 @@ def evaluate(model, parametrization, data, weights, z, replay=None, *, options: 
 
 
 def solve(
-    model,
+    sim: Simulation,
     parametrization: Parametrization,
     data: Shooting,
     weights: Weights,
     z0,
-    replay=None,
     *,
     options: Options,
     max_iterations: int = 40,
@@ -461,9 +452,7 @@ def solve(
     """
 
     def run(z):
-        r, j, _ = evaluate(
-            model, parametrization, data, weights, jnp.asarray(z), replay, options=options
-        )
+        r, j, _ = evaluate(sim, parametrization, data, weights, jnp.asarray(z), options=options)
         return np.asarray(r, np.float64), np.asarray(j, np.float64)
 
     if first not in ("states", "parameters"):
@@ -478,7 +467,7 @@ def solve(
     )
     solution, r, j = levenberg_marquardt(run, stage.x, None, limit, max_iterations=max_iterations)
     _, _, theta = evaluate(
-        model, parametrization, data, weights, jnp.asarray(solution.x), replay, options=options
+        sim, parametrization, data, weights, jnp.asarray(solution.x), options=options
     )
     solution = solution._replace(iterations=stage.iterations + solution.iterations)
     return solution, r, j, np.asarray(theta)
@@ -486,13 +475,12 @@ def solve(
 
 @functools.partial(jax.jit, static_argnames=("options", "max_iterations"))
 def solve_lbfgs(
-    model,
+    sim: Simulation,
     parametrization: Parametrization,
     data: Shooting,
     weights: Weights,
     z0: Array,
     scale: Array | None = None,
-    replay=None,
     *,
     options: Options,
     max_iterations: int = 300,
@@ -502,5 +490,5 @@ def solve_lbfgs(
     It vmaps over datasets, but compiles the gradient through the scan twice, which
     is slow on the CPU; `rrr3jax.identify.identify` uses `solve`.
     """
-    fun = functools.partial(residuals, model, options, parametrization, data, weights, replay)
+    fun = functools.partial(residuals, sim, options, parametrization, data, weights)
     return minimize(fun, z0, scale, max_iterations=max_iterations)

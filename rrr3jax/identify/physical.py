@@ -1,4 +1,4 @@
-"""A physically consistent parametrization of the inertia for the gradient estimators.
+"""Identification: the inertia as one physically consistent vector, for gradient estimators.
 
 The estimators optimize an unconstrained vector `u` of the free fields of
 `rrr3jax.params.Inertia`; every other field keeps its prior (config) value.

@@ -1,4 +1,4 @@
-"""The inverse dynamics is linear in the inertial parameters: `tau = Y(q, qdot, qddot) pi`.
+"""Identification: the inverse dynamics, linear in the inertia, `tau = Y(q, qdot, qddot) pi`.
 
 Full model. The rigid-body terms (`rrr3jax.dynamics.bodies`) depend on the
 inertia only through the chain coefficients of `bodies.chain_inertia`, the

@@ -1,4 +1,4 @@
-"""Writing an identification to a folder: a markdown summary, JSON numbers and fit plots."""
+"""Identification: a result written to a folder, a markdown summary, JSON and fit plots."""
 
 from __future__ import annotations
 

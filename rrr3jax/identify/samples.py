@@ -1,4 +1,4 @@
-"""From validated measurements to the states a model sees.
+"""Identification: from validated measurements to the states a model sees.
 
 Poses by forward kinematics, rates and accelerations by differentiation,
 observations in the model's coordinates.
@@ -14,7 +14,13 @@ import numpy as np
 from jax import Array
 
 from rrr3jax.dynamics.base import Observation
-from rrr3jax.identify.data import MIN_SAMPLES, Measurements, derivatives, smoothing_penalties
+from rrr3jax.identify.data import (
+    MIN_SAMPLES,
+    DataError,
+    Measurements,
+    derivatives,
+    smoothing_penalties,
+)
 from rrr3jax.identify.regressor import is_paper
 from rrr3jax.kinematics.assembly import assembly_modes
 from rrr3jax.kinematics.fk import forward_kinematics
@@ -68,13 +74,10 @@ def _fk_sweep(geometry: Geometry, theta: Array, first: Array):
     return results, modes
 
 
-def _row(index: int, csv_rows: bool) -> str:
-    return f"row {index + 2}" if csv_rows else f"sample {index}"
+JOINT_COLUMNS = "columns theta1-theta3"
 
 
-def poses_from_joints(
-    geometry: Geometry, theta: np.ndarray, guess, source: str = "<arrays>", csv_rows=False
-) -> np.ndarray:
+def poses_from_joints(geometry: Geometry, theta: np.ndarray, guess) -> np.ndarray:
     """Platform poses (N, 3) for joint angles (N, 3) [rad] by forward kinematics.
 
     Each from the previous pose; the first from `guess` (3,), or else from the
@@ -84,10 +87,9 @@ def poses_from_joints(
       geometry: the mechanism and its working modes.
       theta: (N, 3) joint angles [rad].
       guess: (3,) pose near the first sample (x [m], y [m], phi [rad]).
-      source, csv_rows: how messages name the data (as for `validate_measurements`).
 
     Raises:
-      ValueError: naming the first row where no pose closes the chains, or where
+      DataError: naming the first sample where no pose closes the chains, or where
         the chains are not in the working modes of `geometry`.
     """
     theta = jnp.asarray(theta)
@@ -106,10 +108,12 @@ def poses_from_joints(
                 d = np.linalg.norm(pose - np.asarray(guess))
                 best, distance = (pose, d) if d < distance else (best, distance)
         if best is None:
-            raise ValueError(
-                f"{source}: {_row(0, csv_rows)}, columns theta1-theta3: no pose of the robot in "
-                f"working modes {modes.astype(int).tolist()} closes the chains at these joint "
-                "angles; check that they are in rad and belong to the configured robot"
+            raise DataError(
+                f"no pose of the robot in working modes {modes.astype(int).tolist()} closes the "
+                "chains at these joint angles; check that they are in rad and belong to the "
+                "configured robot",
+                0,
+                JOINT_COLUMNS,
             )
         guess = jnp.asarray(best, theta.dtype)
     results, found_modes = _fk_sweep(geometry, theta, guess)
@@ -119,17 +123,19 @@ def poses_from_joints(
     if np.any(bad):
         index = int(np.argmax(bad))
         if status[index] != 0:
-            raise ValueError(
-                f"{source}: {_row(index, csv_rows)}, columns theta1-theta3: no pose of the robot "
-                f"closes the chains at these joint angles (forward kinematics from the previous "
-                f"pose left {float(results.residual[index]):.3g} m); the angles jump or leave the "
-                "workspace"
+            raise DataError(
+                "no pose of the robot closes the chains at these joint angles (forward "
+                f"kinematics from the previous pose left {float(results.residual[index]):.3g} "
+                "m); the angles jump or leave the workspace",
+                index,
+                JOINT_COLUMNS,
             )
-        raise ValueError(
-            f"{source}: {_row(index, csv_rows)}, columns theta1-theta3: the chains are in "
-            f"working modes {np.asarray(found_modes[index]).astype(int).tolist()}, not the "
-            f"configured {modes.astype(int).tolist()} (a type I singularity was crossed); "
-            "identify the segment before it"
+        raise DataError(
+            f"the chains are in working modes {np.asarray(found_modes[index]).astype(int).tolist()}"
+            f", not the configured {modes.astype(int).tolist()} (a type I singularity was "
+            "crossed); identify the segment before it",
+            index,
+            JOINT_COLUMNS,
         )
     return np.asarray(results.pose)
 
@@ -142,8 +148,6 @@ def prepare(
     *,
     method: str = "spline",
     smoothing=0.0,
-    source: str = "<arrays>",
-    csv_rows: bool = False,
 ) -> Samples:
     """`Samples` of validated `data` for `model`.
 
@@ -157,11 +161,10 @@ def prepare(
         `rrr3jax.identify.data.derivatives`); smoothing None chooses the penalties
         by GCV (`smoothing_penalties`). With smoothing, the samples within twice the
         spline's bandwidth `penalty^(1/4)` [s] of either end get weight 0.
-      source, csv_rows: how messages name the data (as for `validate_measurements`).
 
     Raises:
-      ValueError: where no pose closes the chains or the working modes change
-        (naming the row), or where smoothing leaves too few samples.
+      DataError: where no pose closes the chains or the working modes change
+        (naming the sample), or where smoothing leaves too few samples.
     """
     dtype = params.gravity.dtype
     exact = method != "spline" or (smoothing is not None and np.all(np.asarray(smoothing) == 0))
@@ -176,9 +179,9 @@ def prepare(
         edge = 2.0 * float(np.max(smoothing)) ** 0.25
         weight[(data.t < data.t[0] + edge) | (data.t > data.t[-1] - edge)] = 0.0
         if weight.sum() < MIN_SAMPLES:
-            raise ValueError(
-                f"{source}: the record ({data.t[-1] - data.t[0]:.3g} s) is too short for the "
-                f"smoothing (the first and last {edge:.3g} s are dropped); lower the smoothing"
+            raise DataError(
+                f"the record ({data.t[-1] - data.t[0]:.3g} s) is too short for the smoothing "
+                f"(the first and last {edge:.3g} s are dropped); lower the smoothing"
             )
     if data.theta_accel is not None:
         accel = data.theta_accel
@@ -194,9 +197,7 @@ def prepare(
         twist = rate @ jac.T
         observation = Observation(deviation, rate, deviation @ jac.T, twist)
     else:
-        pose = jnp.asarray(
-            poses_from_joints(params.geometry, theta, guess, source, csv_rows), dtype
-        )
+        pose = jnp.asarray(poses_from_joints(params.geometry, theta, guess), dtype)
         twist = jax.vmap(pose_rate, in_axes=(None, 0, 0, 0))(params.geometry, pose, theta, rate)
         observation = Observation(theta, rate, pose, twist)
     return Samples(

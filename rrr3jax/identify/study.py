@@ -1,4 +1,6 @@
-"""Estimates over many noisy copies of one trajectory: errors, spread and Fisher intervals.
+"""Identification: estimates over many noisy copies of one trajectory, and their spread.
+
+Errors, spread and Fisher intervals over the copies.
 
 The copies are prepared one by one (differentiation is NumPy/SciPy), stacked,
 and the least-squares regressor and the equation-error L-BFGS are vmapped over
@@ -18,14 +20,18 @@ from rrr3jax.identify.api import DEFAULT_SIGMA, Identification, base_parameters,
 from rrr3jax.identify.data import Measurements, Noise, add_noise, smoothing_penalties
 from rrr3jax.identify.least_squares import solve_base
 from rrr3jax.identify.optimize import fisher, jacobi_scale, propagate, standard_errors
+from rrr3jax.identify.options import IdentifyOptions
 from rrr3jax.identify.regressor import linear_parameters, stacked_regressor
 from rrr3jax.identify.samples import prepare
 from rrr3jax.params import RobotParams
+from rrr3jax.simulation import Simulation
 
 _batched_regressor = jax.jit(jax.vmap(stacked_regressor, in_axes=(None, None, 0, 0)))
 _batched_equation_error = jax.vmap(equation_error.solve, in_axes=(None, None, 0, None, None, None))
 _batched_jacobian = jax.vmap(equation_error.jacobian, in_axes=(None, None, 0, None, 0))
 _batched_residuals = jax.jit(jax.vmap(equation_error.residuals, in_axes=(None, None, 0, None, 0)))
+STUDY_OPTIONS = IdentifyOptions(estimators=("least_squares", "equation_error"), smoothing=None)
+"""`noise_study`'s default: least squares and equation error, smoothing chosen for the noise."""
 
 
 class Study(NamedTuple):
@@ -88,46 +94,49 @@ def _stack(items):
 
 
 def noise_study(
-    config,
+    sim: Simulation,
     clean: Measurements,
     truth: RobotParams,
     noise: Noise,
     count: int,
+    options: IdentifyOptions = STUDY_OPTIONS,
     *,
     seed: int = 0,
-    estimators=("least_squares", "equation_error"),
     reference: Identification | None = None,
-    derivative: str = "spline",
-    smoothing: float | None = None,
     output_error_records: int | None = None,
-    **identify_options,
 ) -> dict[str, Study]:
     """Repeats the estimators over `count` noisy copies of `clean`.
 
     Args:
-      config: the robot and model, as for `identify`.
+      sim: the robot and model, as for `identify`.
       clean: the noiseless trajectory; `noise` is added to each copy.
       truth: the robot that made `clean`, for the errors.
-      noise: measurement noise standard deviations, also the residual weights.
-      estimators: any of "least_squares", "equation_error", "output_error".
-      reference: an `identify` result on `clean` (made here if not given): its
-        identifiability and parametrization are reused.
-      derivative, smoothing: differentiation of the noisy angles; by default (None)
-        a smoothing spline whose penalty per joint follows from the known noise
-        level (`smoothing_penalties`, once for all copies) where the rates are
-        not measured, by GCV otherwise.
+      noise: measurement noise standard deviations, also the residual weights (it
+        replaces `options.noise`).
+      count: the number of noisy copies.
+      options: `options.estimators` run on every copy; `options.derivative` and
+        `options.smoothing` differentiate the noisy angles: with smoothing None
+        (the default here) a smoothing spline whose penalty per joint is chosen by
+        generalized cross-validation, once for all copies from the first where the
+        rates are not measured, else per copy; with exact angles (no angle or rate
+        noise) the splines interpolate. The other options are `identify`'s for the
+        output error.
+      seed: of the NumPy generator the noise is drawn from.
+      reference: an `identify` result on `clean` (made here if not given: least
+        squares on `clean` with the other options): its identifiability and
+        parametrization are reused.
       output_error_records: run the output error on the first this many copies only.
-      identify_options: passed to `identify` for the reference and the output error.
 
     Returns:
       `{estimator name: Study}`.
     """
-    from rrr3jax.problem import build_problem
-
-    problem = build_problem(config, config.params.gravity.dtype)
-    model, prior = problem.model, problem.params
+    model, prior = sim.model, sim.params
+    estimators, derivative, smoothing = options.estimators, options.derivative, options.smoothing
     if reference is None:
-        reference = identify(config, clean, estimators=("least_squares",), **identify_options)
+        on_clean = options.replace(
+            estimators=("least_squares",), noise=Noise(), derivative="spline", smoothing=0.0
+        )
+        reference = identify(sim, clean, on_clean)
     report, param = reference.identifiability, reference.parametrization
     true_base = base_parameters(model, report, param, truth)
     names = reference.base_names()
@@ -138,7 +147,7 @@ def noise_study(
     elif smoothing is None and clean.theta_rate is None and derivative == "spline":
         # one GCV penalty per joint, from the first copy, for every copy
         smoothing = smoothing_penalties(copies[0].t, copies[0].theta)
-    guess = problem.initial_pose
+    guess = sim.initial.pose
     batch = _stack(
         [prepare(model, prior, c, guess, method=derivative, smoothing=smoothing) for c in copies]
     )
@@ -190,11 +199,11 @@ def noise_study(
     if "output_error" in estimators:
         runs = copies[: output_error_records or count]
         estimates, errors = [], []
+        fitting = options.replace(
+            estimators=("equation_error", "output_error"), noise=noise, smoothing=smoothing
+        )
         for copy in runs:
-            fitted = identify(
-                config, copy, estimators=("equation_error", "output_error"), noise=noise,
-                derivative=derivative, smoothing=smoothing, **identify_options,
-            )  # fmt: skip
+            fitted = identify(sim, copy, fitting)
             estimate = fitted.estimates["output_error"]
             estimates.append(estimate.base)
             errors.append(estimate.base_standard_errors)

@@ -1,4 +1,4 @@
-"""The simulations of the reproduction: the paper's model in each reading, the full model."""
+"""Reproduction: the simulations, the paper's model in each reading and the full model."""
 
 from __future__ import annotations
 
@@ -143,12 +143,11 @@ def run_case(case: Case, out_dir: Path) -> tuple[dict, StepSummary, float]:
     """Simulates one case, writes its CSV and Figs. 4-7 analogs; returns the arrays, the
     summary and the seconds the simulation took."""
     from rrr3jax import plotting
-    from rrr3jax.problem import build_problem
+    from rrr3jax.simulation import Simulation, simulate
 
-    config = case_config(case, save_every=case.save_every)
-    problem = build_problem(config)
+    sim = Simulation.from_config(case_config(case, save_every=case.save_every))
     start = time.perf_counter()
-    tr = jax.block_until_ready(problem.run())
+    tr = jax.block_until_ready(simulate(sim))
     seconds = time.perf_counter() - start
     t = np.asarray(tr.t)
     theta = np.asarray(tr.theta)

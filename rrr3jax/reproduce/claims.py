@@ -1,4 +1,4 @@
-"""What the paper claims, measured on a step response, and the closed forms behind it."""
+"""Reproduction: what the paper claims, measured on a step response, and its closed forms."""
 
 from __future__ import annotations
 

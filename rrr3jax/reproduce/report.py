@@ -1,4 +1,4 @@
-"""`report.md` of the reproduction and its comparison figure."""
+"""Reproduction: `report.md` and the comparison figure."""
 
 from __future__ import annotations
 

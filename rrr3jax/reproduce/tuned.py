@@ -1,4 +1,4 @@
-"""Gains found by gradient tuning that give the response the paper reports.
+"""Reproduction: gains found by gradient tuning that give the response the paper reports.
 
 The paper's reported response (settling in 0.4 s, 0% error, no oscillation)
 is the target; gravity compensation is added (no PD without it can reach 0%
@@ -18,9 +18,9 @@ import time
 
 from rrr3jax.config import config_from_dict
 from rrr3jax.losses import Loss
-from rrr3jax.problem import build_problem
 from rrr3jax.reproduce.cases import Case, canonical_data
 from rrr3jax.reproduce.claims import CLAIMED_SETTLING, PAPER_KD, PAPER_KP, STEP
+from rrr3jax.simulation import Simulation
 
 TUNING_HORIZON = 0.8  # [s] twice the claimed settling time
 TUNING_SAVE_EVERY = 1  # every 1 ms step: the smooth settling time's floor is one sample
@@ -58,7 +58,7 @@ class Tuned:
     seconds: float = 0.0
 
 
-def _tuning_problem(model: dict, target: list[float], start: tuple[float, float]):
+def _tuning_simulation(model: dict, target: list[float], start: tuple[float, float]):
     data = copy.deepcopy(canonical_data())
     data["model"] = dict(model)
     data["controller"] = dict(kind="pd_gravity", kp=start[0], kd=start[1], target_joints=target)
@@ -68,7 +68,7 @@ def _tuning_problem(model: dict, target: list[float], start: tuple[float, float]
         integrator="rk4",
         save_every=TUNING_SAVE_EVERY,
     )
-    return build_problem(config_from_dict(data, source="canonical-1 (tuning)"))
+    return Simulation.from_config(config_from_dict(data, source="canonical-1 (tuning)"))
 
 
 def tune_design(
@@ -85,18 +85,13 @@ def tune_design(
 ) -> Tuned:
     """Tunes Kp, Kd of PD + gravity compensation for the reported response, from `start`
     (`rrr3jax.tune.tune` with `tie_joints`, the given loss, optimizer and gradient)."""
-    from rrr3jax.tune import tune
+    from rrr3jax.tune import TuneOptions, tune
 
     begin = time.perf_counter()
-    result = tune(
-        _tuning_problem(model, target, start),
-        loss,
-        optimizer=optimizer,
-        iterations=iterations,
-        tie_joints=True,
-        gradient=gradient,
-        log=None,
+    options = TuneOptions(
+        optimizer=optimizer, iterations=iterations, tie_joints=True, gradient=gradient
     )
+    result = tune(_tuning_simulation(model, target, start), loss, options=options)
     kp, kd = float(result.gains.kp[0]), float(result.gains.kd[0])
     case = Case(
         name=name,
