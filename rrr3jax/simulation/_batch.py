@@ -56,10 +56,20 @@ def rollout_batch(
       The `Trajectory` of every element, each leaf with a leading axis B.
     """
     size = _batch_size(batch)
-    one = lambda values: rollout(with_values(sim, values))  # noqa: E731
+    # The robot parameters go in per element even where the batch shares them: XLA keeps
+    # a shared value's work inside the loop (the paper model's linearization, for one),
+    # and per element it runs vectorized with the rest (~1.5x faster for the paper model).
+    params = jax.tree_util.tree_map(
+        lambda x: jnp.broadcast_to(x, (size, *jnp.shape(x))), sim.params
+    )
+
+    def one(element):
+        values, params = element
+        return rollout(with_values(sim.replace(params=params), values))
+
     if chunk_size is None or size <= chunk_size:
-        return jax.vmap(one)(dict(batch))
-    return jax.lax.map(one, dict(batch), batch_size=chunk_size)
+        return jax.vmap(one)((dict(batch), params))
+    return jax.lax.map(one, (dict(batch), params), batch_size=chunk_size)
 
 
 @functools.partial(
