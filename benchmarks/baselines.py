@@ -1,6 +1,6 @@
 """The other simulators of the benchmark, on the scenario of `common`.
 
-- MuJoCo: the MJCF that `rrr3jax.mjcf.export_mjcf` writes (RK4, soft `connect`
+- MuJoCo: the MJCF that `rrr3jax.io.mjcf.export_mjcf` writes (RK4, soft `connect`
   loop closures with the exporter's defaults for the timestep), with its three
   torque motors replaced by position actuators `<position kp="20" kv="2">`, i.e.
   `tau = kp (ctrl - theta) - kv thetadot` evaluated at every RK4 stage, the
@@ -39,7 +39,7 @@ ACTUATED = [0, 2, 4]  # qpos indices of theta_i
 
 def mujoco_xml(params, home, timestep: float, kp: float = KP, kd: float = KD) -> str:
     """The exported MJCF with PD position actuators in place of the motors."""
-    from rrr3jax import mjcf
+    from rrr3jax.io import mjcf
 
     xml = mjcf.export_mjcf(params, np.asarray(home, float), timestep=timestep, integrator="RK4")
     for i in range(3):

@@ -4,7 +4,7 @@ checkpointing the scan.
     python benchmarks/gradient_memory.py [--quick]
     python benchmarks/gradient_memory.py --report    # rewrite the .md from the .json only
 
-The gradient is that of the tuning loss (`rrr3jax.losses.Loss`, ISE + effort) with
+The gradient is that of the tuning loss (`rrr3jax.tuning.losses.Loss`, ISE + effort) with
 respect to the per-joint gains, through `rrr3jax.simulation.rollout` (RK4, dt = 1 ms,
 a saved sample every 10 steps), for
 
@@ -42,11 +42,11 @@ import numpy as np  # noqa: E402
 from common import ROBOT, provenance  # noqa: E402
 
 from rrr3jax import robots  # noqa: E402
-from rrr3jax.config import config_from_dict, config_to_dict  # noqa: E402
-from rrr3jax.losses import Loss  # noqa: E402
-from rrr3jax.objective import Parametrization, objective  # noqa: E402
-from rrr3jax.scenarios import make_scenarios  # noqa: E402
+from rrr3jax.robots.config import config_from_dict, config_to_dict  # noqa: E402
 from rrr3jax.simulation import Simulation  # noqa: E402
+from rrr3jax.tuning.losses import Loss  # noqa: E402
+from rrr3jax.tuning.objective import Parametrization, objective  # noqa: E402
+from rrr3jax.tuning.scenarios import make_scenarios  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 DT, SAVE_EVERY = 1e-3, 10

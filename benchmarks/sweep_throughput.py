@@ -5,7 +5,7 @@
     python benchmarks/sweep_throughput.py --report    # rewrite the .md from the .json only
 
 For each batch size (powers of 4) the script sweeps `gains.kp` over that many
-elements of canonical-1 in one chunk through `rrr3jax.sweep.sweep`
+elements of canonical-1 in one chunk through `rrr3jax.sweeps.sweep`
 (`sweep(sim, batch, SweepOptions(chunk_size=batch))`): the first
 call compiles (timed apart, `compile_s`), then `--repeats` calls reuse the
 compiled program and the median of their wall times gives the throughput
@@ -46,7 +46,7 @@ def _simulation(model: str, steps: int, dt: float):
     import jax.numpy as jnp
 
     from rrr3jax import robots
-    from rrr3jax.config import config_from_dict
+    from rrr3jax.robots.config import config_from_dict
     from rrr3jax.simulation import Simulation
 
     data = tomllib.loads(robots.text(ROBOT))
@@ -68,8 +68,8 @@ def worker(args) -> None:
     jax.config.update("jax_enable_x64", True)
     import numpy as np
 
-    from rrr3jax.batches import samples
-    from rrr3jax.sweep import SweepOptions, sweep
+    from rrr3jax.sweeps import SweepOptions, sweep
+    from rrr3jax.sweeps.batches import samples
 
     sim = _simulation(args.model, args.steps, args.dt)
     rows = []

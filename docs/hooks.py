@@ -3,8 +3,8 @@
 A page asks for a generated part with a marker comment on a line of its own:
 
 - `<!-- generated: config-reference -->`: every key of the config format, from the
-  schema tables of `rrr3jax.config_schema` (type, shape, bounds, default, unit, where it
-  applies), the meanings from the docstrings of `rrr3jax.params` and `rrr3jax.config`;
+  schema tables of `rrr3jax.robots.config_schema` (type, shape, bounds, default, unit, where it
+  applies), the meanings from the docstrings of `rrr3jax.robots.params` and `rrr3jax.robots.config`;
 - `<!-- generated: cli-reference -->`: every command and option of the `rrr3jax`
   parser (`rrr3jax.cli._parser()`) with its help, and each command module's docstring;
 - `<!-- generated: status-codes -->`: the status codes of `rrr3jax.dynamics.base`;
@@ -74,16 +74,19 @@ _KINDS = {
 # into, and the attribute of a key where its name differs from the key.
 _DOCUMENTED_IN = {
     "geometry": (
-        "rrr3jax.params.Geometry",
+        "rrr3jax.robots.params.Geometry",
         {"proximal": "proximal_length", "distal": "distal_length"},
     ),
-    "inertia": ("rrr3jax.params.Inertia", {}),
-    "environment": ("rrr3jax.params.RobotParams", {}),
-    "initial": ("rrr3jax.config.Config", {"pose": "initial_pose", "velocity": "initial_velocity"}),
-    "model": ("rrr3jax.config.ModelConfig", {}),
-    "controller": ("rrr3jax.config.ControllerConfig", {}),
-    "controller.trajectory": ("rrr3jax.config.TrajectoryConfig", {}),
-    "simulation": ("rrr3jax.config.SimulationConfig", {}),
+    "inertia": ("rrr3jax.robots.params.Inertia", {}),
+    "environment": ("rrr3jax.robots.params.RobotParams", {}),
+    "initial": (
+        "rrr3jax.robots.config.Config",
+        {"pose": "initial_pose", "velocity": "initial_velocity"},
+    ),
+    "model": ("rrr3jax.robots.config.ModelConfig", {}),
+    "controller": ("rrr3jax.robots.config.ControllerConfig", {}),
+    "controller.trajectory": ("rrr3jax.robots.config.TrajectoryConfig", {}),
+    "simulation": ("rrr3jax.robots.config.SimulationConfig", {}),
 }
 # Keys whose units another class documents.
 _SEE_ALSO = {
@@ -123,7 +126,7 @@ def key_meanings() -> dict[str, str]:
 
 def _schema_fields(section: str) -> dict:
     """The schema's `{key: spec}` of a section (`controller.trajectory` for the table)."""
-    from rrr3jax import config_schema as schema
+    from rrr3jax.robots import config_schema as schema
 
     top, _, sub = section.partition(".")
     fields = schema._SECTIONS[top]
@@ -180,7 +183,7 @@ def _unit_and_what(spec) -> tuple[str, str]:
 def config_rows(section: str, fields: dict, meanings: dict[str, str]) -> list[list[str]]:
     """One row per key of a section: key, type, shape, default, bounds, unit, applies when,
     meaning."""
-    from rrr3jax import config_schema as schema
+    from rrr3jax.robots import config_schema as schema
 
     rows = []
     for name, spec in fields.items():
@@ -216,7 +219,7 @@ CONFIG_HEADER = ["key", "type", "shape", "default", "bounds", "unit", "applies w
 
 def config_reference() -> str:
     """Markdown of every section and key of the config format."""
-    from rrr3jax import config_schema as schema
+    from rrr3jax.robots import config_schema as schema
 
     meanings, texts = key_meanings(), section_texts()
     parts = []

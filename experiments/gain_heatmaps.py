@@ -31,11 +31,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from rrr3jax import robots  # noqa: E402
-from rrr3jax.batches import grid  # noqa: E402
 from rrr3jax.dynamics.base import STATUS_NAMES  # noqa: E402
 from rrr3jax.kinematics import inverse_kinematics  # noqa: E402
 from rrr3jax.simulation import Simulation  # noqa: E402
-from rrr3jax.sweep import sweep  # noqa: E402
+from rrr3jax.sweeps import sweep  # noqa: E402
+from rrr3jax.sweeps.batches import grid  # noqa: E402
 
 STEP = 0.005  # [rad], the paper's joint step
 
@@ -154,8 +154,8 @@ def main(argv=None) -> None:
         f"(Kp {args.kp[0]:g}..{args.kp[1]:g} N m/rad, Kd {args.kd[0]:g}..{args.kd[1]:g} "
         "N m s/rad, log-spaced), the same gain on all joints. Controller: PD with gravity "
         "compensation (each model's own static gravity torque). Settling: the last time any "
-        "joint leaves the 2% band of the step (`rrr3jax.metrics`); grey cells did not settle "
-        "within the horizon or failed.",
+        "joint leaves the 2% band of the step (`rrr3jax.simulation.metrics`); grey cells did "
+        "not settle within the horizon or failed.",
         "",
         "![maps](gain_heatmaps.png)",
         "",

@@ -47,17 +47,17 @@ import numpy as np  # noqa: E402
 
 from rrr3jax import robots  # noqa: E402
 from rrr3jax.dynamics.constrained import ConstrainedModel  # noqa: E402
-from rrr3jax.identify import (  # noqa: E402
+from rrr3jax.identification import (  # noqa: E402
     IdentifyOptions,
     Noise,
     add_noise,
     identify,
     relative_errors,
 )
-from rrr3jax.identify.data import smoothing_penalties  # noqa: E402
-from rrr3jax.identify.excitation import excitation_data, multisine_pose  # noqa: E402
-from rrr3jax.identify.report import write_report  # noqa: E402
-from rrr3jax.identify.study import noise_study  # noqa: E402
+from rrr3jax.identification.data import smoothing_penalties  # noqa: E402
+from rrr3jax.identification.excitation import excitation_data, multisine_pose  # noqa: E402
+from rrr3jax.identification.report import write_report  # noqa: E402
+from rrr3jax.identification.study import noise_study  # noqa: E402
 from rrr3jax.simulation import Simulation  # noqa: E402
 
 TRUE_INERTIA = dict(

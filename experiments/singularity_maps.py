@@ -2,7 +2,7 @@
 
     python experiments/singularity_maps.py --out results/singularity_maps
 
-For a few platform orientations phi, `rrr3jax.workspace.workspace_map` samples
+For a few platform orientations phi, `rrr3jax.kinematics.workspace.workspace_map` samples
 the constant-orientation workspace on a grid of centroid positions and
 evaluates the type I margin (the smallest `|sin(psi_i - theta_i)|`: 0 where a
 chain is stretched or folded), the type II margin (Hadamard ratio of the
@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 
 from rrr3jax import robots  # noqa: E402
 from rrr3jax.kinematics import dexterity, inverse_kinematics, singularity_measures  # noqa: E402
-from rrr3jax.workspace import workspace_map  # noqa: E402
+from rrr3jax.kinematics.workspace import workspace_map  # noqa: E402
 
 MEASURES = (
     ("type_i_margin", "type I margin"),

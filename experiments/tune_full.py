@@ -40,15 +40,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from rrr3jax import robots  # noqa: E402
-from rrr3jax.config import config_from_dict, config_to_dict  # noqa: E402
 from rrr3jax.controllers import CircleTrajectory  # noqa: E402
 from rrr3jax.kinematics import inverse_kinematics  # noqa: E402
-from rrr3jax.losses import Loss, reference_angles  # noqa: E402
-from rrr3jax.metrics import response_metrics  # noqa: E402
-from rrr3jax.plotting import save_loss_histories  # noqa: E402
-from rrr3jax.scenarios import make_scenarios  # noqa: E402
+from rrr3jax.robots.config import config_from_dict, config_to_dict  # noqa: E402
 from rrr3jax.simulation import Simulation  # noqa: E402
-from rrr3jax.tune import TuneOptions, evaluate, format_iteration, tune  # noqa: E402
+from rrr3jax.simulation.metrics import response_metrics  # noqa: E402
+from rrr3jax.tuning import TuneOptions, evaluate, format_iteration, tune  # noqa: E402
+from rrr3jax.tuning.losses import Loss, reference_angles  # noqa: E402
+from rrr3jax.tuning.scenarios import make_scenarios  # noqa: E402
+from rrr3jax.viz.plotting import save_loss_histories  # noqa: E402
 
 HOME = np.array([0.75, 0.4330127, 0.0])
 STEP_OFFSET = np.array([0.03, 0.02, 0.05])  # [m, m, rad]

@@ -44,13 +44,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from rrr3jax import robots  # noqa: E402
-from rrr3jax.config import config_from_dict, config_to_dict  # noqa: E402
 from rrr3jax.controllers import Gains  # noqa: E402
-from rrr3jax.losses import Loss  # noqa: E402
-from rrr3jax.metrics import response_metrics  # noqa: E402
-from rrr3jax.plotting import save_loss_histories  # noqa: E402
+from rrr3jax.robots.config import config_from_dict, config_to_dict  # noqa: E402
 from rrr3jax.simulation import Simulation  # noqa: E402
-from rrr3jax.tune import TuneOptions, evaluate, format_iteration, tune  # noqa: E402
+from rrr3jax.simulation.metrics import response_metrics  # noqa: E402
+from rrr3jax.tuning import TuneOptions, evaluate, format_iteration, tune  # noqa: E402
+from rrr3jax.tuning.losses import Loss  # noqa: E402
+from rrr3jax.viz.plotting import save_loss_histories  # noqa: E402
 
 STEP = 0.005  # [rad] the paper's joint step
 SETTLING = 0.4  # [s] the paper's settling time
@@ -192,10 +192,10 @@ def main(argv=None) -> int:
             "|---|---|---|---|---|---|---|---|",
             *rows,
             "",
-            "Settling time, overshoot and error from `rrr3jax.metrics` on the saved samples",
-            "(`inf`: never settles). The loss column is each case's own loss: design 2's for",
-            "the compensated rows, design 3's for the plain-PD rows. The plain PD's overshoot",
-            "is its gravity offset beyond the target.",
+            "Settling time, overshoot and error from `rrr3jax.simulation.metrics` on the saved",
+            "samples (`inf`: never settles). The loss column is each case's own loss: design",
+            "2's for the compensated rows, design 3's for the plain-PD rows. The plain PD's",
+            "overshoot is its gravity offset beyond the target.",
             "",
             "- The printed gains cannot give the reported response in this model: the error",
             f"  after {DURATION} s is {printed_error:.3g} rad (the robot falls).",

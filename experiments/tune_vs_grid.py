@@ -39,10 +39,10 @@ import numpy as np  # noqa: E402
 from tune_paper import PRINTED, SETTLING, STEP, closed_form, paper_simulation  # noqa: E402
 
 from rrr3jax.controllers import Gains  # noqa: E402
-from rrr3jax.losses import Loss  # noqa: E402
-from rrr3jax.objective import batch_rollout, scenario_terms  # noqa: E402
-from rrr3jax.scenarios import make_scenarios  # noqa: E402
-from rrr3jax.tune import TuneOptions, format_iteration, tune  # noqa: E402
+from rrr3jax.tuning import TuneOptions, format_iteration, tune  # noqa: E402
+from rrr3jax.tuning.losses import Loss  # noqa: E402
+from rrr3jax.tuning.objective import batch_rollout, scenario_terms  # noqa: E402
+from rrr3jax.tuning.scenarios import make_scenarios  # noqa: E402
 
 GRID = 81
 KP_RANGE = (5.0, 500.0)  # [N m / rad]

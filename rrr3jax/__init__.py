@@ -3,15 +3,12 @@
 The public API, name by name: a `Simulation` built from a packaged robot or a config,
 run by `simulate` and batched by `simulate_batch`, swept (`sweep`), tuned (`tune`) and
 identified (`identify`). Import from the subpackages for their other names, e.g.
-`from rrr3jax.batches import grid`.
+`from rrr3jax.sweeps.batches import grid`.
 """
 
 from importlib.metadata import PackageNotFoundError, version
 
-from rrr3jax.config import Config as Config
-from rrr3jax.config import ConfigError as ConfigError
-from rrr3jax.config import config_from_dict as config_from_dict
-from rrr3jax.config import load_config as load_config
+from rrr3jax.algebra.phase import Phase as Phase
 from rrr3jax.controllers import PD as PD
 from rrr3jax.controllers import CircleTrajectory as CircleTrajectory
 from rrr3jax.controllers import ComputedTorque as ComputedTorque
@@ -24,12 +21,15 @@ from rrr3jax.controllers import PoseSetpoint as PoseSetpoint
 from rrr3jax.dynamics.constrained import ConstrainedModel as ConstrainedModel
 from rrr3jax.dynamics.paper import PaperModel as PaperModel
 from rrr3jax.dynamics.task import TaskModel as TaskModel
-from rrr3jax.identify import identify as identify
-from rrr3jax.params import Geometry as Geometry
-from rrr3jax.params import Inertia as Inertia
-from rrr3jax.params import RobotParams as RobotParams
-from rrr3jax.params import make_params as make_params
-from rrr3jax.phase import Phase as Phase
+from rrr3jax.identification import identify as identify
+from rrr3jax.robots.config import Config as Config
+from rrr3jax.robots.config import ConfigError as ConfigError
+from rrr3jax.robots.config import config_from_dict as config_from_dict
+from rrr3jax.robots.config import load_config as load_config
+from rrr3jax.robots.params import Geometry as Geometry
+from rrr3jax.robots.params import Inertia as Inertia
+from rrr3jax.robots.params import RobotParams as RobotParams
+from rrr3jax.robots.params import make_params as make_params
 from rrr3jax.simulation import Actuation as Actuation
 from rrr3jax.simulation import InitialState as InitialState
 from rrr3jax.simulation import Simulation as Simulation
@@ -43,8 +43,8 @@ from rrr3jax.simulation import simulate as simulate
 from rrr3jax.simulation import simulate_batch as simulate_batch
 from rrr3jax.simulation import step as step
 from rrr3jax.simulation import with_values as with_values
-from rrr3jax.sweep import sweep as sweep
-from rrr3jax.tune import tune as tune
+from rrr3jax.sweeps import sweep as sweep
+from rrr3jax.tuning import tune as tune
 
 try:
     __version__ = version("rrr3jax")

@@ -9,7 +9,7 @@ from pathlib import Path
 import jax.numpy as jnp
 
 from rrr3jax import robots
-from rrr3jax.params import RobotParams, make_params
+from rrr3jax.robots.params import RobotParams, make_params
 
 REPO = Path(__file__).resolve().parents[1]
 PNG = b"\x89PNG\r\n\x1a\n"

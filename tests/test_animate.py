@@ -1,4 +1,4 @@
-"""Tests of `rrr3jax animate` (`rrr3jax.animation`): every frame draws the kinematics of
+"""Tests of `rrr3jax animate` (`rrr3jax.viz.animation`): every frame draws the kinematics of
 its saved state, frames are spread as planned, events are marked where they happen,
 the GIF has the planned frames, and bad input gives one line and exit code 2."""
 
@@ -14,14 +14,14 @@ import pytest
 from helpers import canonical_path
 from PIL import Image
 
-from rrr3jax import animation
 from rrr3jax.cli import animate as animate_cli
 from rrr3jax.cli import main
-from rrr3jax.config import config_from_dict, config_to_dict, load_config
+from rrr3jax.io.results import save_npz, trajectory_arrays
 from rrr3jax.kinematics import inverse_kinematics, joint_positions
-from rrr3jax.report import load_result
-from rrr3jax.results import save_npz, trajectory_arrays
+from rrr3jax.robots.config import config_from_dict, config_to_dict, load_config
 from rrr3jax.simulation import Simulation, Trajectory, simulate
+from rrr3jax.viz import animation
+from rrr3jax.viz.report import load_result
 
 TOL = 1e-12  # drawn coordinates are the kinematics copied into artists [m]
 

@@ -26,7 +26,7 @@ from rrr3jax.kinematics import (
     inverse_kinematics,
     type_ii_margin,
 )
-from rrr3jax.params import Geometry
+from rrr3jax.robots.params import Geometry
 
 CLOSURE_TOL = 1e-10  # [m]
 SAME_POSE_TOL = 1e-8  # [m] and [rad]

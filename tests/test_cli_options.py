@@ -19,7 +19,7 @@ import pytest
 from helpers import canonical_path
 
 from rrr3jax import cli
-from rrr3jax.results import load_npz
+from rrr3jax.io.results import load_npz
 
 # canonical-1 with the paper model (cheap to compile) for two steps
 TWO_STEPS = {
@@ -162,9 +162,10 @@ import sys
 import matplotlib
 
 before = matplotlib.get_backend()
-import rrr3jax.animation, rrr3jax.identify.report, rrr3jax.plotting, rrr3jax.report
+import rrr3jax.viz.animation, rrr3jax.viz.plotting, rrr3jax.viz.report
+import rrr3jax.identification.report
 import rrr3jax.reproduce.report, rrr3jax.cli.sweep, rrr3jax.cli.tune
-from rrr3jax.plotting import save_loss_histories
+from rrr3jax.viz.plotting import save_loss_histories
 
 history = [dict(iteration=0, loss=1.0), dict(iteration=1, loss=0.5)]
 save_loss_histories({str(tmp_path / "loss.png")!r}, {{"a": history}}, "iteration", "it")

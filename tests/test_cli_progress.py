@@ -20,11 +20,11 @@ import pytest
 import rrr3jax.reproduce
 from rrr3jax.cli import main
 from rrr3jax.cli.progress import note, progress_bar, write_above
-from rrr3jax.config import load_config
-from rrr3jax.identify import read_measurements, write_measurements
-from rrr3jax.losses import Loss
+from rrr3jax.identification import read_measurements, write_measurements
+from rrr3jax.robots.config import load_config
 from rrr3jax.simulation import Simulation
-from rrr3jax.tune import TuneOptions, format_iteration, tune
+from rrr3jax.tuning import TuneOptions, format_iteration, tune
+from rrr3jax.tuning.losses import Loss
 
 DATA = Path(__file__).parent / "data"
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rrr3jax import cli, robots
-from rrr3jax.config import config_to_dict, load_config
+from rrr3jax.robots.config import config_to_dict, load_config
 
 
 def run_cli(capsys, *argv) -> tuple[int, str, str]:

@@ -9,7 +9,7 @@ import pytest
 
 from rrr3jax import cli, robots
 from rrr3jax.cli.common import load
-from rrr3jax.config import ConfigError
+from rrr3jax.robots.config import ConfigError
 
 
 def loaded(*overrides, config="canonical-1"):

@@ -1,4 +1,4 @@
-"""Tests of `rrr3jax.config`: canonical-1 loads as written, round trips, and bad input
+"""Tests of `rrr3jax.robots.config`: canonical-1 loads as written, round trips, and bad input
 raises a one-line `ConfigError` naming the key."""
 
 import copy
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from helpers import canonical_path
 
-from rrr3jax.config import ConfigError, config_from_dict, config_to_dict, load_config
+from rrr3jax.robots.config import ConfigError, config_from_dict, config_to_dict, load_config
 
 CANONICAL = canonical_path()
 DATA = Path(__file__).resolve().parent / "data"

@@ -23,10 +23,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rrr3jax.batches import grid
-from rrr3jax.config import config_from_dict
+from rrr3jax.robots.config import config_from_dict
 from rrr3jax.simulation import Simulation, simulate_batch
-from rrr3jax.sweep import SweepOptions, sweep
+from rrr3jax.sweeps import SweepOptions, sweep
+from rrr3jax.sweeps.batches import grid
 
 GRID = {"gains.kp": [20.0, 50.0, 100.0], "gains.kd[1]": [0.5, 2.0]}
 CHUNK = 3
@@ -43,10 +43,10 @@ if port != "-":
         initialization_timeout=120,
     )
 import numpy as np
-from rrr3jax.config import config_from_dict
+from rrr3jax.robots.config import config_from_dict
 from rrr3jax.simulation import Simulation
-from rrr3jax.batches import grid
-from rrr3jax.sweep import SweepOptions, sweep
+from rrr3jax.sweeps.batches import grid
+from rrr3jax.sweeps import SweepOptions, sweep
 spec = json.load(open(config_file))
 sim = Simulation.from_config(config_from_dict(spec["config"]))
 result = sweep(sim, grid(spec["grid"]), SweepOptions(chunk_size=spec["chunk"]))

@@ -181,7 +181,7 @@ def test_every_generation_marker_has_a_generator(hooks):
 
 
 def test_config_reference_has_a_row_for_every_key(hooks):
-    from rrr3jax import config_schema
+    from rrr3jax.robots import config_schema
 
     text = hooks.config_reference()
     for section, fields in config_schema._SECTIONS.items():
@@ -198,7 +198,7 @@ def test_config_reference_has_a_row_for_every_key(hooks):
 def test_config_reference_meanings_come_from_the_docstrings(hooks):
     """Every key of the sections read into documented classes has a docstring meaning:
     a new key without one (or a renamed attribute) fails here."""
-    from rrr3jax import config_schema
+    from rrr3jax.robots import config_schema
 
     meanings = hooks.key_meanings()
     missing = [

@@ -41,16 +41,16 @@ from test_gradients import NUM_STEPS as PD_STEPS
 from test_gradients import TARGET_STEP as PD_STEP
 from test_gradients import home_theta, pd_simulation
 
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.cli import main
 from rrr3jax.controllers import Gains, JointSetpoint, OpenLoop
 from rrr3jax.dynamics import bodies, reduced
 from rrr3jax.dynamics.base import CONSTRAINT_SINGULAR, OK, TYPE_I_SINGULAR
 from rrr3jax.dynamics.constrained import ConstrainedModel
 from rrr3jax.dynamics.task import TaskModel
+from rrr3jax.io.results import load_npz
 from rrr3jax.kinematics.jacobians import jacobian_q_diagonal, jacobian_x
-from rrr3jax.params import make_params
-from rrr3jax.phase import Phase
-from rrr3jax.results import load_npz
+from rrr3jax.robots.params import make_params
 from rrr3jax.simulation import InitialState, Simulation, ideal_actuation, simulate
 
 DT = 1e-4  # [s] RK4 step of every simulation here but the CLI's (its config says 1e-3)

@@ -1,4 +1,4 @@
-"""Identification of the inertial parameters (`rrr3jax.identify`).
+"""Identification of the inertial parameters (`rrr3jax.identification`).
 
 The data (`tests/data/identify_reference.csv`) come from the independent SciPy
 model (`reference_model.py`) simulating the robot of `identify_truth.toml`,
@@ -19,9 +19,8 @@ import pytest
 from helpers import canonical_path
 
 from rrr3jax.cli import main
-from rrr3jax.config import load_config
 from rrr3jax.dynamics.base import Observation
-from rrr3jax.identify import (
+from rrr3jax.identification import (
     DataError,
     IdentifyOptions,
     Measurements,
@@ -33,9 +32,10 @@ from rrr3jax.identify import (
     regressor,
     write_measurements,
 )
-from rrr3jax.identify.equation_error import torques
-from rrr3jax.identify.least_squares import least_squares, regressor_of
-from rrr3jax.identify.study import STUDY_OPTIONS, noise_study
+from rrr3jax.identification.equation_error import torques
+from rrr3jax.identification.least_squares import least_squares, regressor_of
+from rrr3jax.identification.study import STUDY_OPTIONS, noise_study
+from rrr3jax.robots.config import load_config
 from rrr3jax.simulation import Simulation, simulate
 
 DATA = Path(__file__).parent / "data"
@@ -261,7 +261,7 @@ def test_cli_writes_a_report(tmp_path, measured, capsys):
 
 
 def test_paper_model_least_squares(prior):
-    from rrr3jax.config import config_from_dict, config_to_dict
+    from rrr3jax.robots.config import config_from_dict, config_to_dict
 
     data = config_to_dict(prior)
     data["model"] = {"kind": "paper", "reading": "eq31"}

@@ -11,7 +11,7 @@ import pytest
 from jax import lax
 
 from rrr3jax import integrators
-from rrr3jax.phase import Phase
+from rrr3jax.algebra.phase import Phase
 
 # Two independent damped, harmonically forced oscillators, one per entry:
 # q'' = -w^2 q - 2 z w q' + F cos(W t).

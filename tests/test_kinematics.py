@@ -42,7 +42,7 @@ from rrr3jax.kinematics import (
     working_modes_of,
 )
 from rrr3jax.kinematics.ik import REACHED, TOO_CLOSE, TOO_FAR
-from rrr3jax.params import Geometry
+from rrr3jax.robots.params import Geometry
 
 SETTINGS = settings(max_examples=40, deadline=None, derandomize=True)  # same examples each run
 WORKING_MODES = jnp.array(list(itertools.product([1.0, -1.0], repeat=3)))  # (8, 3)

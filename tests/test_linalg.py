@@ -1,4 +1,4 @@
-"""Closed-form small linear algebra (`rrr3jax.linalg`) against `numpy.linalg`."""
+"""Closed-form small linear algebra (`rrr3jax.algebra.linalg`) against `numpy.linalg`."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rrr3jax import linalg
+from rrr3jax.algebra import linalg
 
 BATCH = 64
 TOL = 1e-12  # relative to the size of the exact answer

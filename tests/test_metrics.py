@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from rrr3jax import losses
-from rrr3jax.metrics import error_integrals, response_metrics
-from rrr3jax.phase import Phase
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.simulation import Trajectory
+from rrr3jax.simulation.metrics import error_integrals, response_metrics
+from rrr3jax.tuning import losses
 
 T = np.linspace(0.0, 1.0, 10001)  # dt = 1e-4 s; one shape for every test: one compile
 N = T.size

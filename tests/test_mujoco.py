@@ -29,10 +29,10 @@ import pytest
 import reference_model as ref
 from helpers import canonical_params, canonical_path, home_pose
 
-from rrr3jax import mjcf
 from rrr3jax.dynamics import bodies
 from rrr3jax.dynamics.constrained import ConstrainedModel
 from rrr3jax.integrators import integrate, rk4
+from rrr3jax.io import mjcf
 from rrr3jax.kinematics import inverse_kinematics
 
 mujoco = pytest.importorskip("mujoco")

@@ -2,7 +2,7 @@
 
 from helpers import PNG
 
-from rrr3jax.plotting import save_loss_histories
+from rrr3jax.viz.plotting import save_loss_histories
 
 
 def test_save_loss_histories_writes_a_png(tmp_path):

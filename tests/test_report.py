@@ -1,4 +1,4 @@
-"""Tests of `rrr3jax report` (`rrr3jax.report`): the key numbers of a result against
+"""Tests of `rrr3jax report` (`rrr3jax.viz.report`): the key numbers of a result against
 closed forms, the controller targets as the controller saw them, the figures and
 summary.md written (one trajectory or a batch), and bad input gives exit code 2."""
 
@@ -14,11 +14,11 @@ from helpers import canonical_path
 from PIL import Image
 
 from rrr3jax.cli import main
-from rrr3jax.config import config_from_dict, config_to_dict, load_config
+from rrr3jax.io.results import save_npz, trajectory_arrays
 from rrr3jax.kinematics import inverse_kinematics
-from rrr3jax.report import find_events, load_result, summary_numbers
-from rrr3jax.results import save_npz, trajectory_arrays
+from rrr3jax.robots.config import config_from_dict, config_to_dict, load_config
 from rrr3jax.simulation import Simulation, Trajectory, simulate
+from rrr3jax.viz.report import find_events, load_result, summary_numbers
 
 FIGURES = (
     "joint_angles",

@@ -9,8 +9,6 @@ import reference_model
 import test_tune
 from helpers import canonical_path
 
-from rrr3jax.config import config_from_dict
-from rrr3jax.objective import Parametrization
 from rrr3jax.reproduce.cases import canonical_data
 from rrr3jax.reproduce.claims import (
     STEP,
@@ -19,8 +17,11 @@ from rrr3jax.reproduce.claims import (
     step_inertia,
     summarize,
 )
-from rrr3jax.scenarios import make_scenarios
-from rrr3jax.tune import TuneOptions, _value_and_grad, tune
+from rrr3jax.robots.config import config_from_dict
+from rrr3jax.tuning import TuneOptions, tune
+from rrr3jax.tuning._tune import _value_and_grad
+from rrr3jax.tuning.objective import Parametrization
+from rrr3jax.tuning.scenarios import make_scenarios
 
 
 def test_critical_settling_bound_is_the_critically_damped_2_percent_time():

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rrr3jax import robots
-from rrr3jax.config import ConfigError, load_config
+from rrr3jax.robots.config import ConfigError, load_config
 
 
 def test_canonical_1_is_packaged_and_loads_by_name():

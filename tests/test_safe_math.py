@@ -1,4 +1,4 @@
-"""`rrr3jax.safe_math` against closed forms and central differences."""
+"""`rrr3jax.algebra.safe_math` against closed forms and central differences."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rrr3jax.safe_math import quotient
+from rrr3jax.algebra.safe_math import quotient
 
 
 def test_quotient_is_a_over_b_with_its_exact_derivatives():

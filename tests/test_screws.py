@@ -10,7 +10,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from rrr3jax import screws
+from rrr3jax.algebra import screws
 from rrr3jax.kinematics import inverse_kinematics, jacobian_q_diagonal, joint_positions
 
 TOL = 1e-12

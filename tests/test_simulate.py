@@ -19,11 +19,11 @@ import reference_model
 from helpers import canonical_data, canonical_params, canonical_path, home_pose
 from jax import monitoring
 
-from rrr3jax.config import config_from_dict
 from rrr3jax.controllers import PD, Gains, JointSetpoint, NoTorque
 from rrr3jax.dynamics.base import OK, TYPE_I_SINGULAR
 from rrr3jax.dynamics.paper import PaperModel
 from rrr3jax.dynamics.task import TaskModel
+from rrr3jax.robots.config import config_from_dict
 from rrr3jax.simulation import (
     InitialState,
     Simulation,

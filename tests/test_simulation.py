@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from helpers import canonical_data
 
-from rrr3jax.config import config_from_dict
 from rrr3jax.controllers import JointSetpoint
+from rrr3jax.robots.config import config_from_dict
 from rrr3jax.simulation import (
     Simulation,
     batch_axes,

@@ -1,4 +1,4 @@
-"""`rrr3jax.sweep`, `rrr3jax.sweep_store` and `rrr3jax sweep`, checked against an
+"""`rrr3jax.sweeps`, `rrr3jax.sweeps.store` and `rrr3jax sweep`, checked against an
 independent recursion.
 
 The robot is the paper model of canonical-1 without gravity under a joint PD,
@@ -23,13 +23,14 @@ import numpy as np
 import pytest
 
 import rrr3jax.cli.sweep as cli_sweep
-from rrr3jax import kinematics, sweep_store
-from rrr3jax.batches import grid, samples
+from rrr3jax import kinematics
 from rrr3jax.cli import main
-from rrr3jax.config import config_from_dict
+from rrr3jax.robots.config import config_from_dict
 from rrr3jax.simulation import Simulation, leaf_names, resolve
-from rrr3jax.sweep import SweepOptions, plan, sweep
-from rrr3jax.sweep_store import FolderError, load_stored, run_stored
+from rrr3jax.sweeps import SweepOptions, plan, sweep
+from rrr3jax.sweeps import store as sweep_store
+from rrr3jax.sweeps.batches import grid, samples
+from rrr3jax.sweeps.store import FolderError, load_stored, run_stored
 
 DT, STEPS = 0.002, 200  # 0.4 s
 TARGET = [0.76, 0.44, 0.01]

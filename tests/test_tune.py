@@ -35,19 +35,19 @@ import scipy.linalg
 import scipy.optimize
 from helpers import canonical_path
 
-from rrr3jax.config import config_from_dict
 from rrr3jax.controllers import Gains, OpenLoop
-from rrr3jax.losses import Loss, overshoot, settling_time
-from rrr3jax.objective import (
+from rrr3jax.robots.config import config_from_dict
+from rrr3jax.simulation import Simulation
+from rrr3jax.tuning import TuneOptions, format_iteration, tune
+from rrr3jax.tuning.losses import Loss, overshoot, settling_time
+from rrr3jax.tuning.objective import (
     Parametrization,
     batch_rollout,
     objective,
     scenario_terms,
     with_variables,
 )
-from rrr3jax.scenarios import make_scenarios
-from rrr3jax.simulation import Simulation
-from rrr3jax.tune import TuneOptions, format_iteration, tune
+from rrr3jax.tuning.scenarios import make_scenarios
 
 STEP = 0.005  # [rad] the paper's step of every joint
 ROTOR = 0.1  # [kg m^2] D_q of canonical-1
@@ -252,7 +252,7 @@ def test_lbfgs_history_decreases_and_gains_stay_positive(lbfgs_result):
 
 
 def test_tuning_again_reuses_the_compiled_step(lbfgs_result):
-    tune_module = importlib.import_module("rrr3jax.tune")  # the module, not the function
+    tune_module = importlib.import_module("rrr3jax.tuning._tune")
 
     sim = simulation_of(
         {"kind": "paper"},
@@ -284,7 +284,7 @@ class CountedLoss(Loss):
 
 
 def test_each_tune_call_counts_its_own_evaluations():
-    tune_module = importlib.import_module("rrr3jax.tune")
+    tune_module = importlib.import_module("rrr3jax.tuning._tune")
     sim = simulation_of(
         {"kind": "paper"},
         dict(kind="pd", target_joints=[STEP] * 3, kp=[50.0, 80.0, 400.0], kd=[2.0, 3.0, 10.0]),

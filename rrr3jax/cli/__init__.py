@@ -1,4 +1,4 @@
-"""The `rrr3jax` command line: one module per command, each with
+"""CLI layer: the `rrr3jax` command line: one module per command, each with
 `add_arguments(parser)` and `run(args) -> int`.
 
 Computes in float64 unless `--float32` is given (before or after the command).
@@ -160,7 +160,7 @@ def main(argv=None) -> int:
     if (cache := compile_cache_folder()) is not None:
         jax.config.update("jax_compilation_cache_dir", str(cache))
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-    from rrr3jax.config import ConfigError
+    from rrr3jax.robots.config import ConfigError
 
     try:
         code = importlib.import_module(args.module).run(args)

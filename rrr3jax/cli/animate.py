@@ -1,4 +1,4 @@
-"""`rrr3jax animate RESULT.npz --out robot.gif`: the robot moving, drawn to scale."""
+"""CLI layer: `rrr3jax animate RESULT.npz --out robot.gif`: the robot moving, drawn to scale."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from pathlib import Path
 
 from rrr3jax.cli.report import add_selection_arguments
 
-# the defaults of rrr3jax.animation, written out so that building the parser stays light
+# the defaults of rrr3jax.viz.animation, written out so that building the parser stays light
 DEFAULT_FPS, DEFAULT_MAX_FRAMES, DEFAULT_DPI = 25.0, 250, 80
 
 
@@ -39,9 +39,9 @@ def run(args) -> int:
     """Runs `rrr3jax animate` on the parsed `args`; returns the exit status (0)."""
     import time
 
-    from rrr3jax.animation import RobotAnimation, movie_writer
-    from rrr3jax.report import choose_elements, load_result
-    from rrr3jax.results import check_output_path
+    from rrr3jax.io.results import check_output_path
+    from rrr3jax.viz.animation import RobotAnimation, movie_writer
+    from rrr3jax.viz.report import choose_elements, load_result
 
     check_output_path(args.out, args.force)
     movie_writer(args.out, args.fps)  # an unknown format or no ffmpeg: say so before any work

@@ -1,4 +1,4 @@
-"""Argument helpers shared by the commands: CONFIG, the dtype, output folders."""
+"""CLI layer: argument helpers shared by the commands: CONFIG, the dtype, output folders."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def _override(data: dict, assignment: str) -> None:
     """Sets the dotted key of `KEY=VALUE` in the TOML document `data`, in place."""
     import tomllib
 
-    from rrr3jax.config import ConfigError
+    from rrr3jax.robots.config import ConfigError
 
     key, sep, text = assignment.partition("=")
     names = key.strip().split(".")
@@ -78,7 +78,7 @@ def config_path(config: str | Path) -> Path:
 def load(args):
     """The `Config` of `args.config` (a file or a packaged robot) with the `--set`
     overrides applied, in the dtype of `args.float32`."""
-    from rrr3jax.config import config_from_dict, load_config, read_document
+    from rrr3jax.robots.config import config_from_dict, load_config, read_document
 
     path = config_path(args.config)
     overrides = getattr(args, "config_overrides", [])

@@ -1,4 +1,5 @@
-"""`rrr3jax export-mjcf CONFIG --out robot.xml`: a MuJoCo model of the configured robot."""
+"""CLI layer: `rrr3jax export-mjcf CONFIG --out robot.xml`: a MuJoCo model of the configured
+robot."""
 
 from __future__ import annotations
 
@@ -25,8 +26,8 @@ def run(args) -> int:
     """Runs `rrr3jax export-mjcf` on the parsed `args`; returns the exit status (0)."""
     import numpy as np
 
-    from rrr3jax.mjcf import export_mjcf
-    from rrr3jax.results import check_output_path
+    from rrr3jax.io.mjcf import export_mjcf
+    from rrr3jax.io.results import check_output_path
 
     check_output_path(args.out, args.force)
     config = load(args)

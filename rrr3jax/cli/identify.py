@@ -1,4 +1,4 @@
-"""Command line: `rrr3jax identify CONFIG --data TRAJ.csv --out DIR`, the inertias estimated.
+"""CLI layer: `rrr3jax identify CONFIG --data TRAJ.csv --out DIR`, the inertias estimated.
 
 The options become an `IdentifyOptions`; a problem with the data is reported with the
 CSV's path and row (the header being row 1).
@@ -69,8 +69,14 @@ def run(args) -> int:
     """Runs `rrr3jax identify` on the parsed `args`; returns the exit status (0)."""
     from rrr3jax.cli.common import output_folder
     from rrr3jax.cli.progress import progress_bar
-    from rrr3jax.identify import DataError, IdentifyOptions, Noise, identify, read_measurements
-    from rrr3jax.identify.report import write_report
+    from rrr3jax.identification import (
+        DataError,
+        IdentifyOptions,
+        Noise,
+        identify,
+        read_measurements,
+    )
+    from rrr3jax.identification.report import write_report
     from rrr3jax.simulation import Simulation
 
     estimators = tuple(e.strip() for e in args.estimators.split(",") if e.strip())

@@ -1,4 +1,5 @@
-"""`rrr3jax kinematics CONFIG`: pose, joint angles, passive angles, Jacobians, margins."""
+"""CLI layer: `rrr3jax kinematics CONFIG`: pose, joint angles, passive angles, Jacobians,
+margins."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 from rrr3jax.cli.common import add_config_argument, load
 
 MEASURES = ("type_ii_margin", "type_i_margin", "dexterity")
-"""The measures of `rrr3jax.workspace.workspace_map` that `--map` can draw."""
+"""The measures of `rrr3jax.kinematics.workspace.workspace_map` that `--map` can draw."""
 
 
 def add_arguments(parser) -> None:
@@ -36,9 +37,9 @@ def _fmt(values) -> str:
 def run(args) -> int:
     """Runs `rrr3jax kinematics` on the parsed `args`; returns the exit status (0)."""
     from rrr3jax import kinematics as k
-    from rrr3jax import plotting
-    from rrr3jax.results import check_output_path
-    from rrr3jax.workspace import workspace_map
+    from rrr3jax.io.results import check_output_path
+    from rrr3jax.kinematics.workspace import workspace_map
+    from rrr3jax.viz import plotting
 
     for path in (args.draw, args.map):
         if path is not None:

@@ -1,4 +1,4 @@
-"""Progress of the long commands (sweep, tune, identify, reproduce-paper) on stderr.
+"""CLI layer: progress of the long commands (sweep, tune, identify, reproduce-paper) on stderr.
 
 One mechanism for all of them: a tqdm bar, drawn only where stderr is a terminal
 (tqdm's `disable=None`) and never under `--quiet`, and notes, one line each on

@@ -1,4 +1,4 @@
-"""`rrr3jax report RESULT.npz --out DIR`: standard figures and a one-page summary.md."""
+"""CLI layer: `rrr3jax report RESULT.npz --out DIR`: standard figures and a one-page summary.md."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     """Runs `rrr3jax report` on the parsed `args`; returns the exit status (0)."""
     from rrr3jax.cli.common import output_folder
-    from rrr3jax.report import choose_elements, load_result, write_report
+    from rrr3jax.viz.report import choose_elements, load_result, write_report
 
     if not args.out.parent.is_dir():
         raise ValueError(

@@ -1,4 +1,4 @@
-"""`rrr3jax reproduce-paper --out DIR`: the paper's Section 5, claim by claim.
+"""CLI layer: `rrr3jax reproduce-paper --out DIR`: the paper's Section 5, claim by claim.
 
 Tunes two designs and simulates every case of `rrr3jax.reproduce` (minutes), with
 a progress bar on stderr (`rrr3jax.cli.progress`), and writes the CSVs, figures

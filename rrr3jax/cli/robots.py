@@ -1,4 +1,4 @@
-"""`rrr3jax robots [NAME] [--out FILE]`: list the packaged robots, or write one out.
+"""CLI layer: `rrr3jax robots [NAME] [--out FILE]`: list the packaged robots, or write one out.
 
 Without NAME, one line per packaged robot: its name, a tab, and the first comment
 line of its TOML. With NAME, its TOML as shipped (comments included), on stdout or
@@ -30,7 +30,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     """Runs `rrr3jax robots` on the parsed `args`; returns the exit status (0)."""
     from rrr3jax import robots
-    from rrr3jax.results import check_output_path
+    from rrr3jax.io.results import check_output_path
 
     if args.name is None:
         if args.out is not None:

@@ -1,4 +1,4 @@
-"""`rrr3jax simulate CONFIG --out RESULT.npz`: run a config, write the trajectory."""
+"""CLI layer: `rrr3jax simulate CONFIG --out RESULT.npz`: run a config, write the trajectory."""
 
 from __future__ import annotations
 
@@ -32,13 +32,13 @@ def run(args) -> int:
     """Runs `rrr3jax simulate` on the parsed `args`; returns the exit status (0)."""
     import jax
 
-    from rrr3jax import plotting
     from rrr3jax.cli.common import output_folder
-    from rrr3jax.config import config_to_dict
     from rrr3jax.dynamics.base import STATUS_NAMES
-    from rrr3jax.events import find_events
-    from rrr3jax.results import check_output_path, save_csv, save_npz, trajectory_arrays
+    from rrr3jax.io.results import check_output_path, save_csv, save_npz, trajectory_arrays
+    from rrr3jax.robots.config import config_to_dict
     from rrr3jax.simulation import Simulation, simulate
+    from rrr3jax.simulation.events import find_events
+    from rrr3jax.viz import plotting
 
     check_output_path(args.out, args.force)
     if args.csv is not None:

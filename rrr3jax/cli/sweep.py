@@ -1,4 +1,4 @@
-"""Front ends: `rrr3jax sweep CONFIG --grid kp=0.1:100:64:log --grid kd=0.01:10:64:log --out DIR`.
+"""CLI layer: `rrr3jax sweep CONFIG --grid kp=0.1:100:64:log --grid kd=0.01:10:64:log --out DIR`.
 
 Simulates a grid (or `--samples FILE.csv`) of variations of a config and writes
 per element only its response metrics: `DIR/metrics.npz` and `DIR/metrics.csv`,
@@ -7,10 +7,10 @@ with the best element. Chunks are written as they finish
 (`DIR/chunks/chunk_00003.npz`, listed by the manifest `DIR/sweep.json`, which
 holds a hash of the config and the grid), so `--resume` continues an
 interrupted sweep; a folder of another sweep is refused. The folder is written
-by `rrr3jax.sweep_store` (`load_stored` reads it back).
+by `rrr3jax.sweeps.store` (`load_stored` reads it back).
 
 Grid axes: `NAME=START:STOP:COUNT[:lin|log]` or `NAME=V1,V2,...`; names are
-those of `rrr3jax.sweep` (`kp`, `gains.kd[0]`, `inertia.platform_mass`, ...).
+those of `rrr3jax.sweeps` (`kp`, `gains.kd[0]`, `inertia.platform_mass`, ...).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from rrr3jax.cli.progress import add_quiet_argument
 HEATMAP_METRICS = ("settling_time", "overshoot", "iae", "status")
 """The metrics drawn as `DIR/heatmap_<metric>.png` for a two-dimensional grid."""
 _MAXIMIZED = ("min_type_i_margin", "min_type_ii_margin")
-_FOLDER_MESSAGES = {  # for each `rrr3jax.sweep_store.FolderError.reason`
+_FOLDER_MESSAGES = {  # for each `rrr3jax.sweeps.store.FolderError.reason`
     "no_manifest": "{folder}: no sweep.json to resume; run without --resume",
     "different_sweep": "{folder} holds a different sweep (config, grid or options differ: hash "
     "{found!s:.12} != {wanted!s:.12}); use another --out or run the same command as before",
@@ -38,7 +38,7 @@ _FOLDER_MESSAGES = {  # for each `rrr3jax.sweep_store.FolderError.reason`
 
 def add_arguments(parser) -> None:
     """Adds the options of `rrr3jax sweep` to its `argparse.ArgumentParser`."""
-    from rrr3jax.metrics import METRIC_NAMES
+    from rrr3jax.simulation.metrics import METRIC_NAMES
 
     add_config_argument(parser)
     parser.add_argument(
@@ -148,10 +148,10 @@ def read_samples(path: Path) -> dict[str, np.ndarray]:
 
 
 def _identity(config, batch, recorded: dict):
-    """The `rrr3jax.sweep_store.Identity` of a sweep of `config`: a hash of the config,
+    """The `rrr3jax.sweeps.store.Identity` of a sweep of `config`: a hash of the config,
     the batch and `recorded` (`--keep`, `--keep-every`, the dtype), and the config's source."""
-    from rrr3jax.config import config_to_dict
-    from rrr3jax.sweep_store import Identity, sweep_hash
+    from rrr3jax.robots.config import config_to_dict
+    from rrr3jax.sweeps.store import Identity, sweep_hash
 
     digest = sweep_hash(batch, dict(config=config_to_dict(config), options=recorded))
     return Identity(digest, str(config.source), recorded)
@@ -183,14 +183,14 @@ def save_heatmaps(folder: Path, result, metrics=HEATMAP_METRICS) -> list[Path]:
       folder: an existing folder.
       result: the `SweepResult` of a grid of two named scalars (log-spaced axes are
         drawn on log scales).
-      metrics: names of `rrr3jax.metrics.METRIC_NAMES` to draw ("status" as categories).
+      metrics: names of `rrr3jax.simulation.metrics.METRIC_NAMES` to draw ("status" as categories).
     """
     from matplotlib import colormaps
     from matplotlib.colors import BoundaryNorm, ListedColormap
     from matplotlib.figure import Figure
 
     from rrr3jax.dynamics.base import STATUS_NAMES
-    from rrr3jax.metrics import METRIC_UNITS
+    from rrr3jax.simulation.metrics import METRIC_UNITS
 
     batch = result.batch
     if batch.kind != "grid" or len(batch.names) != 2 or any(v.ndim != 1 for v in batch.values):
@@ -227,7 +227,7 @@ def save_heatmaps(folder: Path, result, metrics=HEATMAP_METRICS) -> list[Path]:
 
 
 def _batch_of(args):
-    from rrr3jax.batches import grid, samples
+    from rrr3jax.sweeps.batches import grid, samples
 
     if bool(args.grid) == (args.samples is not None):
         raise ValueError("give either --grid NAME=SPEC (one or more) or --samples FILE.csv")
@@ -277,10 +277,10 @@ def _summary(result, best: str, status_names) -> list[str]:
 
 
 def _prepared(args):
-    """The `rrr3jax.sweep_store.StoredSweep` of `args`, checked against `--out`."""
-    from rrr3jax import sweep_store
+    """The `rrr3jax.sweeps.store.StoredSweep` of `args`, checked against `--out`."""
     from rrr3jax.simulation import Simulation
-    from rrr3jax.sweep import SweepOptions
+    from rrr3jax.sweeps import SweepOptions
+    from rrr3jax.sweeps import store as sweep_store
 
     batch = _batch_of(args)
     keep = tuple(k.strip() for k in args.keep.split(",") if k.strip())
@@ -318,9 +318,9 @@ def run(args) -> int:
             num_processes=args.num_processes,
             process_id=args.process_id,
         )
-    from rrr3jax import sweep_store
     from rrr3jax.cli.progress import note, progress_bar
     from rrr3jax.dynamics.base import STATUS_NAMES
+    from rrr3jax.sweeps import store as sweep_store
 
     writer = jax.process_index() == 0
     stored = _prepared(args)

@@ -1,4 +1,4 @@
-"""Command line: `rrr3jax tune CONFIG --out DIR`, gradient tuning of a config's gains.
+"""CLI layer: `rrr3jax tune CONFIG --out DIR`, gradient tuning of a config's gains.
 
 Differentiates a loss of the simulated response through the simulation with
 respect to the per-joint gains `Kp`, `Kd` (feedback controllers) or the torque
@@ -21,7 +21,7 @@ from rrr3jax.cli.common import add_config_argument, dtype_of, load
 from rrr3jax.cli.progress import add_quiet_argument
 
 WEIGHTS = ("ise", "itae", "effort", "overshoot", "torque_limit", "settling", "status")
-"""The loss terms of `rrr3jax.losses` a weight can be given to (`--ise W`, ...)."""
+"""The loss terms of `rrr3jax.tuning.losses` a weight can be given to (`--ise W`, ...)."""
 WEIGHT_HELP = {
     "ise": "integral of the squared scaled joint error [s]",
     "itae": "integral of time times the absolute scaled error [s^2]",
@@ -111,8 +111,8 @@ def _loss(args, sim, duration: float):
     largest joint step from `sim`'s initial state to its reference at `duration` [s]."""
     import jax.numpy as jnp
 
-    from rrr3jax.losses import Loss
     from rrr3jax.simulation import init
+    from rrr3jax.tuning.losses import Loss
 
     weights = {name: getattr(args, name) for name in WEIGHTS}
     if all(w is None for w in weights.values()):
@@ -215,10 +215,10 @@ def run(args) -> int:
 
     from rrr3jax.cli.common import output_folder
     from rrr3jax.cli.progress import note, progress_bar
-    from rrr3jax.losses import reference_angles
-    from rrr3jax.metrics import response_metrics
     from rrr3jax.simulation import Simulation
-    from rrr3jax.tune import TuneOptions, evaluate, tune
+    from rrr3jax.simulation.metrics import response_metrics
+    from rrr3jax.tuning import TuneOptions, evaluate, tune
+    from rrr3jax.tuning.losses import reference_angles
 
     if not args.out.parent.is_dir():
         raise ValueError(

@@ -1,4 +1,4 @@
-"""Controllers of the 3RRR and the references they track."""
+"""Controllers layer: controllers of the 3RRR and the references they track."""
 
 from rrr3jax.controllers.base import Controller as Controller
 from rrr3jax.controllers.base import Gains as Gains

@@ -1,4 +1,4 @@
-"""The controller signature and the gains.
+"""Controllers layer: the controller signature and the gains.
 
 A controller is a frozen dataclass (a pytree: structure static, arrays leaves)
 with `torque(gains, params, observation, reference, t) -> tau (3,)` [N m].
@@ -15,7 +15,7 @@ from jax import Array
 
 from rrr3jax.controllers.references import Reference
 from rrr3jax.dynamics.base import Observation
-from rrr3jax.params import RobotParams
+from rrr3jax.robots.params import RobotParams
 
 
 class Gains(NamedTuple):

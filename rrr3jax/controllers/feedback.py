@@ -1,4 +1,5 @@
-"""Feedback controllers: the paper's PD, PD with gravity compensation, computed torque.
+"""Controllers layer: feedback controllers: the paper's PD, PD with gravity compensation,
+computed torque.
 
 The PD is the paper's (Fig. 3); computed torque (inverse dynamics) works in joint
 or task space.
@@ -18,7 +19,7 @@ from jax import Array
 from rrr3jax.controllers.base import Gains
 from rrr3jax.controllers.references import Reference
 from rrr3jax.dynamics.base import Model, Observation
-from rrr3jax.params import RobotParams
+from rrr3jax.robots.params import RobotParams
 
 
 @jax.tree_util.register_dataclass

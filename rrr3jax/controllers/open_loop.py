@@ -1,4 +1,4 @@
-"""Open-loop torque from a time series, linearly interpolated."""
+"""Controllers layer: open-loop torque from a time series, linearly interpolated."""
 
 from __future__ import annotations
 

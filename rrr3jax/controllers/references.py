@@ -1,4 +1,4 @@
-"""References a controller tracks: set points and task-space trajectories.
+"""Controllers layer: references a controller tracks: set points and task-space trajectories.
 
 Each reference gives the desired joint motion `(theta, thetadot, thetaddot)`
 and pose motion `(X, Xdot, Xddot)` at time t. Rates of trajectories come from
@@ -13,9 +13,9 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from rrr3jax.algebra.safe_math import unwrap_near
 from rrr3jax.kinematics.ik import inverse_kinematics
-from rrr3jax.params import RobotParams
-from rrr3jax.safe_math import unwrap_near
+from rrr3jax.robots.params import RobotParams
 
 
 class Motion(NamedTuple):

@@ -1,4 +1,4 @@
-"""The signature shared by every dynamics model.
+"""Dynamics layer: the signature shared by every dynamics model.
 
 A model is a frozen dataclass registered as a pytree: its structure (reading,
 formulation, thresholds) is static, any array it holds is a leaf. Each method
@@ -12,8 +12,8 @@ from typing import NamedTuple, Protocol
 
 from jax import Array
 
-from rrr3jax.params import RobotParams
-from rrr3jax.phase import Phase
+from rrr3jax.algebra.phase import Phase
+from rrr3jax.robots.params import RobotParams
 
 OK = 0
 TYPE_I_SINGULAR = 1  # a chain reached a stretched/folded configuration

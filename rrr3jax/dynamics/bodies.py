@@ -1,4 +1,4 @@
-"""Rigid-body terms of the 3RRR in redundant absolute coordinates.
+"""Dynamics layer: rigid-body terms of the 3RRR in redundant absolute coordinates.
 
 Coordinates `q = (theta (3), psi (3), X (3))`: the absolute angles of the
 proximal and distal links and the platform pose, tied by six loop-closure
@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from rrr3jax.kinematics.positions import direction
-from rrr3jax.params import Geometry, RobotParams
+from rrr3jax.robots.params import Geometry, RobotParams
 
 
 def perp(v: Array) -> Array:

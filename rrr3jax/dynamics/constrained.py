@@ -1,4 +1,5 @@
-"""The robust full-model formulation: redundant coordinates and Lagrange multipliers.
+"""Dynamics layer: the robust full-model formulation: redundant coordinates and Lagrange
+multipliers.
 
 State `Phase(q, qdot)` with `q = (theta (3), psi (3), X (3))`. At each instant
 
@@ -30,6 +31,7 @@ import jax.numpy as jnp
 from jax import Array
 from jax.ad_checkpoint import checkpoint_name
 
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.dynamics import bodies, reduced
 from rrr3jax.dynamics.base import (
     CONSTRAINT_SINGULAR,
@@ -41,8 +43,7 @@ from rrr3jax.dynamics.base import (
 from rrr3jax.dynamics.health import configuration_diagnostics
 from rrr3jax.kinematics.jacobians import platform_wrench
 from rrr3jax.kinematics.positions import distal_angles
-from rrr3jax.params import RobotParams
-from rrr3jax.phase import Phase
+from rrr3jax.robots.params import RobotParams
 
 
 class _Blocks(NamedTuple):

@@ -1,17 +1,17 @@
-"""Diagnostics of a full-model configuration: margins, modes, closure."""
+"""Dynamics layer: diagnostics of a full-model configuration: margins, modes, closure."""
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 from jax import Array
 
+from rrr3jax.algebra.linalg import det3
 from rrr3jax.dynamics import bodies
 from rrr3jax.dynamics.base import NON_FINITE, Diagnostics
 from rrr3jax.kinematics.ik import working_modes_of
 from rrr3jax.kinematics.jacobians import jacobian_x
 from rrr3jax.kinematics.singularity import type_ii_margin
-from rrr3jax.linalg import det3
-from rrr3jax.params import RobotParams
+from rrr3jax.robots.params import RobotParams
 
 
 def configuration_diagnostics(params: RobotParams, q: Array, status: Array) -> Diagnostics:

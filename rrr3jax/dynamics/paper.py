@@ -1,4 +1,4 @@
-"""The paper's dynamic model as printed (eqs. 26, 31, 32-34).
+"""Dynamics layer: the paper's dynamic model as printed (eqs. 26, 31, 32-34).
 
 State `Phase(q, qdot)` with `q` the deviation of the actuated angles from a
 linearization configuration `(theta0, X0)`, where both Jacobians are held
@@ -35,14 +35,14 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from rrr3jax.algebra.linalg import det3, solve3
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.dynamics.base import OK, Diagnostics, Observation, controlled_rates_apart
 from rrr3jax.kinematics.ik import inverse_kinematics, working_modes_of
 from rrr3jax.kinematics.jacobians import jacobian_q_diagonal, jacobian_x
 from rrr3jax.kinematics.positions import closure_error
 from rrr3jax.kinematics.singularity import type_i_margins, type_ii_margin
-from rrr3jax.linalg import det3, solve3
-from rrr3jax.params import RobotParams
-from rrr3jax.phase import Phase
+from rrr3jax.robots.params import RobotParams
 
 READINGS = ("eq31", "eq32_34")
 

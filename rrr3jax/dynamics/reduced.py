@@ -1,4 +1,4 @@
-"""Task- and joint-space dynamics of the full model, in the pose coordinates `X`.
+"""Dynamics layer: task- and joint-space dynamics of the full model, in the pose coordinates `X`.
 
 With the pose `X` as the independent coordinates, each chain's rates follow
 from its closure constraint: `K_i (thetadot_i, psidot_i) + P_i Xdot = 0`, with
@@ -28,11 +28,11 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from rrr3jax.algebra.linalg import solve3
+from rrr3jax.algebra.safe_math import quotient, safe_atan2, safe_sqrt
 from rrr3jax.dynamics.bodies import chain_inertia, offset_components
 from rrr3jax.kinematics.ik import REACHED, TOO_CLOSE, TOO_FAR
-from rrr3jax.linalg import solve3
-from rrr3jax.params import Geometry, RobotParams
-from rrr3jax.safe_math import quotient, safe_atan2, safe_sqrt
+from rrr3jax.robots.params import Geometry, RobotParams
 
 
 class ChainFrames(NamedTuple):

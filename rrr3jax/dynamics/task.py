@@ -1,4 +1,4 @@
-"""The fast full-model formulation: the pose `X` as the only coordinates.
+"""Dynamics layer: the fast full-model formulation: the pose `X` as the only coordinates.
 
 `M_X(X) Xddot + b_X(X, Xdot) = J^T tau` (see `reduced`), each evaluation
 rebuilding the chains by inverse kinematics in the configured working modes.
@@ -17,12 +17,12 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.dynamics import bodies, reduced
 from rrr3jax.dynamics.base import NOT_ASSEMBLED, OK, TYPE_I_SINGULAR, Diagnostics, Observation
 from rrr3jax.dynamics.health import configuration_diagnostics
 from rrr3jax.kinematics.jacobians import platform_wrench
-from rrr3jax.params import RobotParams
-from rrr3jax.phase import Phase
+from rrr3jax.robots.params import RobotParams
 
 
 @jax.tree_util.register_dataclass

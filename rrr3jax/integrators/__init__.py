@@ -1,4 +1,4 @@
-"""Fixed-step integrators for `Phase` states, and a `lax.scan` rollout.
+"""Integrators layer: fixed-step integrators for `Phase` states, and a `lax.scan` rollout.
 
 Every integrator has the signature `step(vector_field, state, t, dt) -> Phase`
 (see `Integrator`); `get(name)` maps a config name to one. Importing an

@@ -1,4 +1,4 @@
-"""The integrator signature, the name registry, and the shared leafwise update.
+"""Integrators layer: the integrator signature, the name registry, and the shared leafwise update.
 
 An integrator is a pure, stateless function `step(vector_field, state, t, dt)`
 that advances a `Phase` by one fixed step. Each integrator module registers its
@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 from jax.typing import ArrayLike
 
-from rrr3jax.phase import Phase
+from rrr3jax.algebra.phase import Phase
 
 
 class VectorField(Protocol):

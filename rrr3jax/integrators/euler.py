@@ -1,11 +1,11 @@
-"""Explicit (forward) Euler: first order, not symplectic."""
+"""Integrators layer: explicit (forward) Euler: first order, not symplectic."""
 
 from __future__ import annotations
 
 from jax.typing import ArrayLike
 
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.integrators.base import VectorField, advance, register
-from rrr3jax.phase import Phase
 
 
 @register("euler", order=1)

@@ -1,11 +1,11 @@
-"""Heun's method (explicit trapezoid, RK2): second order."""
+"""Integrators layer: Heun's method (explicit trapezoid, RK2): second order."""
 
 from __future__ import annotations
 
 from jax.typing import ArrayLike
 
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.integrators.base import VectorField, chained_stages, register
-from rrr3jax.phase import Phase
 
 
 @register("heun", order=2)

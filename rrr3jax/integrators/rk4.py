@@ -1,11 +1,11 @@
-"""The classic fourth-order Runge-Kutta method."""
+"""Integrators layer: the classic fourth-order Runge-Kutta method."""
 
 from __future__ import annotations
 
 from jax.typing import ArrayLike
 
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.integrators.base import VectorField, chained_stages, register
-from rrr3jax.phase import Phase
 
 
 @register("rk4", order=4)
@@ -39,7 +39,7 @@ def rk4(
       >>> import jax.numpy as jnp
       >>> import numpy as np
       >>> from rrr3jax.integrators import rk4
-      >>> from rrr3jax.phase import Phase
+      >>> from rrr3jax.algebra.phase import Phase
       >>> def oscillator(t, state):
       ...     return Phase(state.velocity, -state.position)
       >>> state = rk4(oscillator, Phase(jnp.array([1.0]), jnp.array([0.0])), 0.0, 0.1)

@@ -1,4 +1,4 @@
-"""Fixed-step rollouts: `lax.scan` over an integrator, saving every few steps."""
+"""Integrators layer: fixed-step rollouts: `lax.scan` over an integrator, saving every few steps."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import jax.numpy as jnp
 from jax import lax
 from jax.typing import ArrayLike
 
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.integrators.base import Integrator, VectorField
-from rrr3jax.phase import Phase
 
 
 def integrate(
@@ -61,7 +61,7 @@ def integrate(
       >>> import jax.numpy as jnp
       >>> import numpy as np
       >>> from rrr3jax.integrators import integrate, rk4
-      >>> from rrr3jax.phase import Phase
+      >>> from rrr3jax.algebra.phase import Phase
       >>> def oscillator(t, state):
       ...     return Phase(state.velocity, -state.position)
       >>> start = Phase(jnp.array([1.0]), jnp.array([0.0]))

@@ -1,11 +1,11 @@
-"""Semi-implicit (symplectic) Euler: first order, energy error bounded."""
+"""Integrators layer: semi-implicit (symplectic) Euler: first order, energy error bounded."""
 
 from __future__ import annotations
 
 from jax.typing import ArrayLike
 
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.integrators.base import VectorField, advance, register
-from rrr3jax.phase import Phase
 
 
 @register("semi_implicit_euler", order=1)

@@ -1,4 +1,5 @@
-"""Screw-theory kinematics of the planar 3RRR: positions, IK, FK, Jacobians, singularities."""
+"""Kinematics layer: screw-theory kinematics of the planar 3RRR: positions, IK, FK, Jacobians,
+singularities."""
 
 from rrr3jax.kinematics.assembly import MAX_ASSEMBLY_MODES as MAX_ASSEMBLY_MODES
 from rrr3jax.kinematics.assembly import AssemblyModes as AssemblyModes

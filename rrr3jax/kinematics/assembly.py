@@ -1,4 +1,4 @@
-"""All real assembly modes of the 3RRR for given actuated angles (at most 6).
+"""Kinematics layer: all real assembly modes of the 3RRR for given actuated angles (at most 6).
 
 With the elbows `B_i` fixed, the platform must place each `C_i` on the circle
 of radius `l2_i` about `B_i` (the forward problem of a 3-RPR). Subtracting the
@@ -27,10 +27,10 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from rrr3jax.algebra.linalg import det2
 from rrr3jax.kinematics.fk import forward_kinematics
 from rrr3jax.kinematics.positions import elbows, rotation
-from rrr3jax.linalg import det2
-from rrr3jax.params import Geometry
+from rrr3jax.robots.params import Geometry
 
 MAX_ASSEMBLY_MODES = 6
 

@@ -1,4 +1,4 @@
-"""Forward kinematics of the 3RRR: the platform pose for given actuated angles.
+"""Kinematics layer: forward kinematics of the 3RRR: the platform pose for given actuated angles.
 
 Newton's method from a guess on the loop-closure residuals
 `r_i(X) = (|C_i(X) - B_i|^2 - l2_i^2) / (2 l2_i)`, whose Jacobian is exactly the
@@ -15,9 +15,9 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from rrr3jax.algebra.linalg import solve3
 from rrr3jax.kinematics.positions import elbows, platform_joints
-from rrr3jax.linalg import solve3
-from rrr3jax.params import Geometry
+from rrr3jax.robots.params import Geometry
 
 CONVERGED = 0
 NOT_CONVERGED = 1

@@ -1,4 +1,4 @@
-"""Inverse kinematics of the 3RRR in closed form, for all 8 working modes.
+"""Kinematics layer: inverse kinematics of the 3RRR in closed form, for all 8 working modes.
 
 Each chain is a triangle `A_i B_i C_i` with two known sides (`l1_i`, `l2_i`) and
 the third, `|C_i - A_i|`, given by the pose: the elbow angle follows from the law
@@ -12,9 +12,9 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
+from rrr3jax.algebra.safe_math import safe_atan2, safe_norm, safe_sqrt
 from rrr3jax.kinematics.positions import direction, platform_joints
-from rrr3jax.params import Geometry
-from rrr3jax.safe_math import safe_atan2, safe_norm, safe_sqrt
+from rrr3jax.robots.params import Geometry
 
 REACHED = 0
 TOO_FAR = 1  # |C_i - A_i| > l1_i + l2_i

@@ -1,4 +1,4 @@
-"""Screw-theory Jacobians of the 3RRR (eqs. 14-17): `Jx Xdot = Jq thetadot`.
+"""Kinematics layer: screw-theory Jacobians of the 3RRR (eqs. 14-17): `Jx Xdot = Jq thetadot`.
 
 Row i of `Jx` is the reciprocal screw of chain i, the unit wrench along its
 distal link, a force that does no work on the twists of the passive joints of
@@ -19,10 +19,10 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from rrr3jax import screws
+from rrr3jax.algebra import screws
+from rrr3jax.algebra.linalg import solve3
 from rrr3jax.kinematics.positions import elbows, platform_joints
-from rrr3jax.linalg import solve3
-from rrr3jax.params import Geometry
+from rrr3jax.robots.params import Geometry
 
 
 def distal_directions(geometry: Geometry, pose: Array, theta: Array) -> Array:

@@ -1,4 +1,5 @@
-"""Positions of every joint of the 3RRR and the passive joint angles (Appendix A, B)."""
+"""Kinematics layer: positions of every joint of the 3RRR and the passive joint angles (Appendix
+A, B)."""
 
 from __future__ import annotations
 
@@ -7,8 +8,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
-from rrr3jax.params import Geometry
-from rrr3jax.safe_math import safe_atan2
+from rrr3jax.algebra.safe_math import safe_atan2
+from rrr3jax.robots.params import Geometry
 
 
 class JointPositions(NamedTuple):

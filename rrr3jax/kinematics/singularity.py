@@ -1,4 +1,5 @@
-"""Singularity measures of the 3RRR: determinants, conditioning, margins, dexterity.
+"""Kinematics layer: singularity measures of the 3RRR: determinants, conditioning, margins,
+dexterity.
 
 Type I (serial): `det Jq = 0`, a chain stretched or folded. Type II (parallel):
 `det Jx = 0`, the distal-link wrenches meet in a point or are parallel. The
@@ -12,9 +13,9 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
+from rrr3jax.algebra.linalg import det3
 from rrr3jax.kinematics.jacobians import jacobian_q_diagonal, jacobian_x
-from rrr3jax.linalg import det3
-from rrr3jax.params import Geometry
+from rrr3jax.robots.params import Geometry
 
 
 def characteristic_length(geometry: Geometry) -> Array:

@@ -1,4 +1,4 @@
-"""Reproduction: Section 5 of the paper, claim by claim.
+"""Reproduction layer: Section 5 of the paper, claim by claim.
 
 The paper simulates its model (eq. 31 or eqs. 32-34) with the Appendix C values
 under the PD of Fig. 3 (Kp = 0.01 I, Kd = 0.1 I), a step of the actuated

@@ -1,4 +1,4 @@
-"""Reproduction: the simulations, the paper's model in each reading and the full model."""
+"""Reproduction layer: the simulations, the paper's model in each reading and the full model."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import jax
 import numpy as np
 
 from rrr3jax import robots
-from rrr3jax.config import Config, config_from_dict
 from rrr3jax.reproduce.claims import PAPER_KD, PAPER_KP, STEP, StepSummary, summarize
+from rrr3jax.robots.config import Config, config_from_dict
 
 PAPER_WINDOW = 2.0  # [s] plotted like the paper's figures
 LONG_HORIZON = 45.0  # [s] long enough to see the printed gains settle (or not)
@@ -142,8 +142,8 @@ def write_csv(path: Path, arrays: dict) -> None:
 def run_case(case: Case, out_dir: Path) -> tuple[dict, StepSummary, float]:
     """Simulates one case, writes its CSV and Figs. 4-7 analogs; returns the arrays, the
     summary and the seconds the simulation took."""
-    from rrr3jax import plotting
     from rrr3jax.simulation import Simulation, simulate
+    from rrr3jax.viz import plotting
 
     sim = Simulation.from_config(case_config(case, save_every=case.save_every))
     start = time.perf_counter()

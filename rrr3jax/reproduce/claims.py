@@ -1,4 +1,4 @@
-"""Reproduction: what the paper claims, measured on a step response, and its closed forms."""
+"""Reproduction layer: what the paper claims, measured on a step response, and its closed forms."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 
-from rrr3jax.config import Config
+from rrr3jax.robots.config import Config
 
 STEP = 0.005  # the paper's step of every actuated joint [rad]
 PAPER_KP, PAPER_KD = 0.01, 0.1  # Appendix C

@@ -1,4 +1,4 @@
-"""Reproduction: `report.md` and the comparison figure."""
+"""Reproduction layer: `report.md` and the comparison figure."""
 
 from __future__ import annotations
 
@@ -116,7 +116,7 @@ def _smooth_settling(t: np.ndarray, q: np.ndarray) -> float:
     """The loss's smooth settling time of a response (deviations q toward the step) [s]."""
     import jax.numpy as jnp
 
-    from rrr3jax.losses import settling_time
+    from rrr3jax.tuning.losses import settling_time
 
     target = jnp.full(q.shape, STEP)
     band, softness = RESPONSE_LOSS.band, RESPONSE_LOSS.settling_softness
@@ -138,7 +138,7 @@ def tuned_section(designs, results: dict, curves: dict, torques: dict) -> list[s
         "Command: `rrr3jax reproduce-paper --out DIR` (this run; the tuning is part of it).",
         "",
         "No PD reaches 0% error against eq. (31)'s gravity torque without a very large Kp,",
-        "so the designs below add gravity compensation (`pd_gravity`) and let `rrr3jax.tune`",
+        "so the designs below add gravity compensation (`pd_gravity`) and let `rrr3jax.tuning`",
         "adjust one Kp and one Kd for the three joints (`tie_joints`) by L-BFGS through the",
         f"simulated step ({TUNING_HORIZON:g} s, RK4 at 1 ms). Loss: the smooth 2% settling",
         "time matched to 0.4 s, `((T_s / 0.4 s) - 1)^2`, plus overshoot, a small ISE and effort",

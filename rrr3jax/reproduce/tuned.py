@@ -1,8 +1,8 @@
-"""Reproduction: gains found by gradient tuning that give the response the paper reports.
+"""Reproduction layer: gains found by gradient tuning that give the response the paper reports.
 
 The paper's reported response (settling in 0.4 s, 0% error, no oscillation)
 is the target; gravity compensation is added (no PD without it can reach 0%
-error against the gravity torque of eq. 31), and `rrr3jax.tune` adjusts one
+error against the gravity torque of eq. 31), and `rrr3jax.tuning` adjusts one
 Kp and one Kd shared by the joints with L-BFGS through the whole simulated
 step response: the paper model from the printed gains (optax L-BFGS, reverse
 mode), the full model in its task formulation warm-started from the paper
@@ -16,11 +16,11 @@ import copy
 import dataclasses
 import time
 
-from rrr3jax.config import config_from_dict
-from rrr3jax.losses import Loss
 from rrr3jax.reproduce.cases import Case, canonical_data
 from rrr3jax.reproduce.claims import CLAIMED_SETTLING, PAPER_KD, PAPER_KP, STEP
+from rrr3jax.robots.config import config_from_dict
 from rrr3jax.simulation import Simulation
+from rrr3jax.tuning.losses import Loss
 
 TUNING_HORIZON = 0.8  # [s] twice the claimed settling time
 TUNING_SAVE_EVERY = 1  # every 1 ms step: the smooth settling time's floor is one sample
@@ -84,8 +84,8 @@ def tune_design(
     gradient: str = "reverse",
 ) -> Tuned:
     """Tunes Kp, Kd of PD + gravity compensation for the reported response, from `start`
-    (`rrr3jax.tune.tune` with `tie_joints`, the given loss, optimizer and gradient)."""
-    from rrr3jax.tune import TuneOptions, tune
+    (`rrr3jax.tuning.tune` with `tie_joints`, the given loss, optimizer and gradient)."""
+    from rrr3jax.tuning import TuneOptions, tune
 
     begin = time.perf_counter()
     options = TuneOptions(

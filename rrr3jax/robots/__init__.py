@@ -1,7 +1,7 @@
 """Robot layer: the robots that ship with rrr3jax, by name.
 
 Each packaged robot is a TOML file in the project's config format (see
-`rrr3jax.config`), read through `importlib.resources`, so it is found wherever the
+`rrr3jax.robots.config`), read through `importlib.resources`, so it is found wherever the
 package is installed. `canonical-1` is the reference robot of every default, test,
 benchmark and example.
 
@@ -19,7 +19,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from rrr3jax.config import Config, ConfigError, load_config
+from rrr3jax.robots.config import Config, ConfigError, load_config
 
 _SUFFIX = ".toml"
 

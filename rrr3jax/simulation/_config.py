@@ -9,7 +9,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rrr3jax.config import Config, ConfigError
 from rrr3jax.controllers import (
     PD,
     CircleTrajectory,
@@ -25,6 +24,7 @@ from rrr3jax.controllers import (
 from rrr3jax.dynamics.constrained import ConstrainedModel
 from rrr3jax.dynamics.paper import PaperModel
 from rrr3jax.dynamics.task import TaskModel
+from rrr3jax.robots.config import Config, ConfigError
 
 
 def build_model(config: Config, dtype):

@@ -18,8 +18,8 @@ import jax.numpy as jnp
 from jax import Array
 
 from rrr3jax import integrators
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.dynamics.base import NON_FINITE, OK, Observation
-from rrr3jax.phase import Phase
 from rrr3jax.simulation._simulation import Simulation
 from rrr3jax.simulation._xla import steps_per_loop
 

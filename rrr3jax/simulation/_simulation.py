@@ -25,11 +25,11 @@ import jax.numpy as jnp
 from jax import Array
 
 from rrr3jax import integrators
-from rrr3jax.config import Config
 from rrr3jax.controllers.base import Controller, Gains
 from rrr3jax.controllers.references import Reference
 from rrr3jax.dynamics.base import Model
-from rrr3jax.params import RobotParams
+from rrr3jax.robots.config import Config
+from rrr3jax.robots.params import RobotParams
 from rrr3jax.simulation import _config
 
 CONTROL_MODES = ("continuous", "sampled")

@@ -1,0 +1,138 @@
+"""IO layer: writing and reading simulation results (npz and CSV), never half-written."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from rrr3jax.simulation import Trajectory
+
+FORMAT = "rrr3jax-trajectory"
+FORMAT_VERSION = 1
+_COLUMN_NAMES = {
+    "theta": ("theta1", "theta2", "theta3"),
+    "theta_rate": ("thetadot1", "thetadot2", "thetadot3"),
+    "pose": ("x", "y", "phi"),
+    "pose_rate": ("xdot", "ydot", "phidot"),
+    "tau": ("tau1", "tau2", "tau3"),
+    "platform_wrench": ("tau_x_fx", "tau_x_fy", "tau_x_mz"),
+    "working_modes": ("mode1", "mode2", "mode3"),
+}
+
+
+def check_output_path(path: str | Path, force: bool) -> Path:
+    """`path` as a `Path`, checked before anything is computed for it.
+
+    Raises:
+      ValueError: if `path` exists (without `force`) or its folder does not.
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise ValueError(f"{path}: the folder {path.parent} does not exist; create it first")
+    if path.exists() and not force:
+        raise ValueError(f"{path} exists; pass --force to overwrite it")
+    return path
+
+
+def atomic_write(path: str | Path, write) -> None:
+    """Runs `write(tmp)` on a new file beside `path` (with its suffix), then renames it
+    over `path`: a reader never sees half a file. The file gets the mode of a new file
+    (0644 under the usual umask), not mkstemp's 0600."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        write(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def trajectory_arrays(trajectory: Trajectory) -> dict[str, np.ndarray]:
+    """The saved samples of a trajectory as NumPy arrays, by field name (final state left out)."""
+    return {
+        name: np.asarray(value)
+        for name, value in trajectory._asdict().items()
+        if name != "final_state"
+    }
+
+
+def save_npz(path: str | Path, trajectory: Trajectory, metadata: dict) -> None:
+    """Writes `trajectory` and JSON `metadata` to an npz file atomically.
+
+    The file holds one array per `Trajectory` field (its final state left out) and
+    `metadata`, a JSON string with `format` and `format_version` added.
+    """
+    arrays = trajectory_arrays(trajectory)
+    meta = dict(metadata, format=FORMAT, format_version=FORMAT_VERSION)
+    path = Path(path)
+
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays, metadata=np.array(json.dumps(meta)))
+
+    atomic_write(path, write)
+
+
+def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    """Reads an npz written by `save_npz`.
+
+    Returns:
+      `(arrays, metadata)`: the per-sample arrays by field name, and the metadata dict.
+
+    Raises:
+      ValueError: if the file is not one `save_npz` wrote (or lacks a field).
+    """
+    path = Path(path)
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{path}: not a readable npz file ({error})") from None
+    if not isinstance(data, np.lib.npyio.NpzFile):
+        raise ValueError(f"{path}: an .npy array, not an rrr3jax result (.npz)")
+    if "metadata" not in data.files:
+        raise ValueError(
+            f"{path}: not an rrr3jax result (no metadata); make it with rrr3jax simulate"
+        )
+    meta = json.loads(str(data["metadata"]))
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"{path}: not an rrr3jax trajectory (format {meta.get('format')!r})")
+    missing = [n for n in Trajectory._fields if n != "final_state" and n not in data.files]
+    if missing:
+        raise ValueError(f"{path}: missing fields {', '.join(missing)}")
+    return {name: data[name] for name in data.files if name != "metadata"}, meta
+
+
+def csv_table(arrays: dict[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
+    """Column names and a 2-D table (N, columns) of the per-sample arrays of one trajectory.
+
+    (3,)-valued fields become three columns (`theta1..3`, `x, y, phi`, ...).
+    """
+    names, columns = [], []
+    for name, value in arrays.items():
+        value = np.asarray(value, dtype=float)
+        if name in _COLUMN_NAMES:
+            names.extend(_COLUMN_NAMES[name])
+            columns.extend(value.T)
+        else:
+            names.append(name)
+            columns.append(value)
+    return names, np.stack(columns, 1)
+
+
+def save_csv(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """Writes the per-sample arrays of one trajectory as CSV atomically (see `csv_table`)."""
+    names, table = csv_table(arrays)
+
+    def write(tmp):
+        np.savetxt(tmp, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+
+    atomic_write(path, write)
