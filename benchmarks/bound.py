@@ -35,6 +35,7 @@ from rrr3jax import integrators
 from rrr3jax.dynamics.base import OK, Model
 from rrr3jax.dynamics.constrained import ConstrainedModel
 from rrr3jax.simulation import Simulation, State, batch_axes, init, rollout, step
+from rrr3jax.simulation._xla import stage_loop
 
 ELEMENTS = 4096
 PART_BATCH = 1024
@@ -88,10 +89,6 @@ class Unsettled:
 
     model: Model
 
-    @property
-    def stage_loop(self) -> bool:
-        return self.model.stage_loop
-
     def initial_state(self, params, pose, pose_rate):
         return self.model.initial_state(params, pose, pose_rate)
 
@@ -109,7 +106,8 @@ class Unsettled:
 
 
 def _unchecked_step(sim: Simulation, state: State) -> State:
-    return step(sim.replace(model=Unsettled(sim.model)), state)
+    looped = stage_loop(sim.model, sim.stage_loop)
+    return step(sim.replace(model=Unsettled(sim.model), stage_loop=looped), state)
 
 
 def _field_step(sim: Simulation, state: State) -> State:
@@ -126,7 +124,8 @@ def _field_step(sim: Simulation, state: State) -> State:
         return model.controlled_rates(params, phase, torque)[0]
 
     stepper = integrators.get(sim.integrator)
-    phase = stepper(rate, state.phase, state.index * dt, dt, stage_loop=model.stage_loop)
+    looped = stage_loop(model, sim.stage_loop)
+    phase = stepper(rate, state.phase, state.index * dt, dt, stage_loop=looped)
     return state._replace(phase=phase, index=state.index + 1)
 
 

@@ -92,6 +92,7 @@ def simulation(
     save_every: int | None = None,
     checkpoint: bool = False,
     model=None,
+    stage_loop: bool | None = None,
 ) -> Simulation:
     """One robot of the scenario, the robot of a batch of 1 (`set_points(kind, dtype, 1)`).
 
@@ -103,6 +104,7 @@ def simulation(
       save_every: steps per saved sample (default `num_steps`: the final sample only).
       checkpoint: `Simulation.checkpoint`.
       model: the dynamics (default `model_of(kind, dtype_name)`).
+      stage_loop: `Simulation.stage_loop`.
     """
     params, home = robot(dtype_name)
     dtype = params.gravity.dtype
@@ -118,6 +120,7 @@ def simulation(
         num_steps=num_steps,
         save_every=save_every or num_steps,
         checkpoint=checkpoint,
+        stage_loop=stage_loop,
     )
 
 
@@ -209,10 +212,12 @@ def make_loss(
     checkpoint: bool = False,
     save_every: int | None = None,
     model=None,
+    stage_loop: bool | None = None,
 ):
     """`loss(p (13,)) -> ()`: final-state error of a rollout of `num_steps` steps,
     `|theta(T) - theta_set|^2 + 0.01 |thetadot(T)|^2`, with the 13 leaves set from p
-    (`GRADIENT_SLICES`) in `simulation(kind, ...)` (of `model`, default `model_of(kind)`)."""
+    (`GRADIENT_SLICES`) in `simulation(kind, ...)` (of `model`, default `model_of(kind)`,
+    and `stage_loop`)."""
     sim = simulation(
         kind,
         dtype_name,
@@ -220,6 +225,7 @@ def make_loss(
         save_every=save_every,
         checkpoint=checkpoint,
         model=model,
+        stage_loop=stage_loop,
     )
     target = sim.reference.theta
 

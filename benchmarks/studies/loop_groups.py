@@ -6,7 +6,7 @@ XLA's CPU runtime runs a loop body's kernels one after another only if none touc
 a buffer over 512 bytes; otherwise it dispatches them to its thread pool. A rollout's
 reverse-mode gradient stores RK4's 4 stage inputs per step (4 x 3 floats a leaf for the
 task model), so without grouping the backward loop reads from buffers over that size,
-and groups of 8 steps (768 bytes) are over it too. (A model without `stage_loop`, the
+and groups of 8 steps (768 bytes) are over it too. (A model whose stages are inlined, the
 paper model, keeps groups of 8: `rrr3jax.simulation._xla.INLINED_STEPS_PER_LOOP`.)
 `rrr3jax.simulation._xla.STEPS_PER_LOOP` is set to 4 (as shipped), 8 or 1 (no
 grouping) before each program is traced, in this one process. Per case, the forward

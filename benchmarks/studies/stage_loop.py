@@ -1,11 +1,12 @@
-"""RK4's stages in a loop (`stage_loop=True`) against the same stages inlined.
+"""RK4's stages in a loop (`Simulation(stage_loop=True)`) against the same stages inlined.
 
     python benchmarks/studies/stage_loop.py    # studies/results/stage_loop.json (6 min)
 
 rrr3jax's `rk4` runs its stages through `rrr3jax.integrators.chained_stages`. With
-the model's `stage_loop` (True for the task and constrained models, False for the
-paper model) the four stages are one loop, each under `jax.checkpoint`, and the
-program holds one copy of the rate function; without, the four calls are inlined.
+`stage_loop` (by default True for the task and constrained models, False for the
+paper model: `rrr3jax.simulation._xla.stage_loop`) the four stages are one loop, each
+under `jax.checkpoint`, and the program holds one copy of the rate function; without,
+the four calls are inlined.
 For each model, at float64, this script compares the two:
 - `forward`: `simulate_batch` at B = 1024: the cold trace+lower+compile time, the
   variants alternated from cleared caches (`COMPILES` times), the run time with the
@@ -19,7 +20,6 @@ For each model, at float64, this script compares the two:
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import statistics
 import sys
 import time
@@ -44,7 +44,7 @@ RUNS = 3
 GRADIENT_ROUNDS = 7
 
 
-VARIANTS = {"inline": False, "loop": True}  # name: the model's stage_loop
+VARIANTS = {"inline": False, "loop": True}  # name: the simulation's stage_loop
 
 
 def _largest_difference(a, b) -> float:
@@ -54,10 +54,7 @@ def _largest_difference(a, b) -> float:
 
 def forward(kind: str) -> dict:
     nominal, values = ours.batched(kind, "float64", BATCH)
-    sims = {
-        name: nominal.replace(model=dataclasses.replace(nominal.model, stage_loop=loop))
-        for name, loop in VARIANTS.items()
-    }
+    sims = {name: nominal.replace(stage_loop=loop) for name, loop in VARIANTS.items()}
     compile_s = {name: [] for name in VARIANTS}
     compiled = {}
     for _ in range(COMPILES):
@@ -105,8 +102,7 @@ def gradient(kind: str, checkpoint: bool) -> dict:
     p = jnp.asarray(ours.parameter_vector())
     calls, values, compile_s = {}, {}, {}
     for name, loop in VARIANTS.items():
-        model = dataclasses.replace(ours.model_of(kind, "float64"), stage_loop=loop)
-        loss = ours.make_loss(kind, NUM_STEPS, checkpoint=checkpoint, model=model)
+        loss = ours.make_loss(kind, NUM_STEPS, checkpoint=checkpoint, stage_loop=loop)
         for part, fn in (("forward", jax.jit(loss)), ("gradient", jax.jit(jax.grad(loss)))):
             start = time.perf_counter()
             compiled = fn.lower(p).compile()

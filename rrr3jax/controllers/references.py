@@ -32,11 +32,21 @@ class Motion(NamedTuple):
     acceleration: Array
 
 
-def _differentiate(path, t: Array) -> Motion:
-    """Value, first and second derivative of `path(t) -> (3,)` at `t`."""
+def path_motion(path, t: Array) -> Motion:
+    """Value, first and second derivative of `path(t) -> (3,)` at time `t` () [s]."""
     rate_of = lambda s: jax.jvp(path, (s,), (jnp.ones_like(s),))  # noqa: E731
     (value, rate), (_, acceleration) = jax.jvp(rate_of, (t,), (jnp.ones_like(t),))
     return Motion(value, rate, acceleration)
+
+
+def joint_motion(params: RobotParams, pose_at, theta_start: Array, t: Array) -> Motion:
+    """Joint motion at time `t` () [s] along the pose path `pose_at(t) -> (3,)`, by
+    inverse kinematics for `params`, the angles unwrapped near `theta_start` (3,) [rad]."""
+
+    def theta_at(s):
+        return unwrap_near(inverse_kinematics(params.geometry, pose_at(s)).theta, theta_start)
+
+    return path_motion(theta_at, t)
 
 
 class JointSetpoint(NamedTuple):
@@ -112,20 +122,14 @@ class CircleTrajectory(NamedTuple):
 
     def pose(self, params: RobotParams, t: Array) -> Motion:
         """Pose, twist and acceleration on the circle at time `t` () [s] (`params` unused)."""
-        return _differentiate(self._pose_at, jnp.asarray(t, self.center.dtype))
+        return path_motion(self._pose_at, jnp.asarray(t, self.center.dtype))
 
     def joints(self, params: RobotParams, t: Array) -> Motion:
-        """Joint motion at time `t` () [s], by inverse kinematics of the circle for `params`.
-
-        The angles are unwrapped near `theta_start`; rates and accelerations are
-        their derivatives in t.
-        """
-
-        def theta_at(s):
-            theta = inverse_kinematics(params.geometry, self._pose_at(s)).theta
-            return unwrap_near(theta, self.theta_start)
-
-        return _differentiate(theta_at, jnp.asarray(t, self.center.dtype))
+        """Joint motion at time `t` () [s], by inverse kinematics of the circle for `params`
+        (`joint_motion`)."""
+        return joint_motion(
+            params, self._pose_at, self.theta_start, jnp.asarray(t, self.center.dtype)
+        )
 
 
 Reference = JointSetpoint | PoseSetpoint | CircleTrajectory

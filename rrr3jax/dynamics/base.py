@@ -1,14 +1,18 @@
-"""Dynamics layer: the signature shared by every dynamics model.
+"""Dynamics layer: `Model`, the base class every dynamics model derives from.
 
-A model is a frozen dataclass registered as a pytree: its structure (reading,
-formulation, thresholds) is static, any array it holds is a leaf. Each method
-takes the robot's `RobotParams` and one robot's state; batch with `jax.vmap`.
+A model is a frozen dataclass registered as a pytree that subclasses `Model`: its
+structure (reading, formulation, thresholds) is static, any array it holds is a leaf.
+Each method takes the robot's `RobotParams` and one robot's state; batch with
+`jax.vmap`. A new model implements the abstract methods; `Model`'s defaults give
+`controlled_rates`, `project` and `settle` for a model in minimal coordinates whose
+observation shares nothing with its rates.
 """
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Callable
-from typing import NamedTuple, Protocol
+from typing import NamedTuple
 
 from jax import Array
 
@@ -70,20 +74,15 @@ class Diagnostics(NamedTuple):
     status: Array
 
 
-class Model(Protocol):
+class Model(abc.ABC):
     """A dynamics model of the 3RRR: what a rollout, a controller and an estimator call.
 
     The state is a `Phase` in the model's own coordinates (the pose for
     `TaskModel`, `(theta, psi, X)` for `ConstrainedModel`, joint deviations for
     `PaperModel`); `observe` turns it into joint and platform coordinates.
-
-    Attributes:
-      stage_loop: whether a multi-stage integrator evaluates the rate in a loop over its
-        stages (static; see `rrr3jax.integrators.chained_stages`).
     """
 
-    stage_loop: bool
-
+    @abc.abstractmethod
     def initial_state(self, params: RobotParams, pose: Array, pose_rate: Array) -> Phase:
         """The model's state at a platform pose moving at a twist.
 
@@ -96,6 +95,7 @@ class Model(Protocol):
           A `Phase` in the model's coordinates.
         """
 
+    @abc.abstractmethod
     def vector_field(self, params: RobotParams, state: Phase, tau: Array) -> Phase:
         """Rates of the state under actuator torques.
 
@@ -108,6 +108,7 @@ class Model(Protocol):
           `Phase(position rate, velocity rate)`, with the structure of `state`.
         """
 
+    @abc.abstractmethod
     def observe(self, params: RobotParams, state: Phase) -> Observation:
         """The `Observation` (joint and platform coordinates) of a state."""
 
@@ -124,14 +125,24 @@ class Model(Protocol):
           params: the robot.
           state: a `Phase` in the model's coordinates.
           torque: `torque(observation) -> (3,)` actuator torques [N m].
-        """
 
+        The default evaluates `observe`, then `vector_field`, for a model whose
+        observation shares nothing with its rates.
+        """
+        observation = self.observe(params, state)
+        tau = torque(observation)
+        return self.vector_field(params, state, tau), observation, tau
+
+    @abc.abstractmethod
     def energy(self, params: RobotParams, state: Phase) -> Array:
         """Kinetic plus potential energy () [J] of a state (zero potential at y = 0)."""
 
     def project(self, params: RobotParams, state: Phase) -> Phase:
-        """The state with its constraint drift removed (identity where coordinates are minimal)."""
+        """The state with its constraint drift removed (the default, for minimal
+        coordinates: the state itself)."""
+        return state
 
+    @abc.abstractmethod
     def status(self, params: RobotParams, state: Phase) -> Array:
         """() int32 status code of a state (`OK`, `TYPE_I_SINGULAR`, ...)."""
 
@@ -139,9 +150,12 @@ class Model(Protocol):
         """`(project(state), status of it)` after a step, in one evaluation.
 
         Computed together where they share work: XLA does not merge them once its
-        loop passes have run.
+        loop passes have run. The default calls the two.
         """
+        state = self.project(params, state)
+        return state, self.status(params, state)
 
+    @abc.abstractmethod
     def diagnostics(
         self, params: RobotParams, state: Phase, status: Array | None = None
     ) -> Diagnostics:
@@ -154,6 +168,7 @@ class Model(Protocol):
             carries it); None computes it.
         """
 
+    @abc.abstractmethod
     def platform_wrench(self, params: RobotParams, observation: Observation, tau: Array) -> Array:
         """The paper's `tau_x`: the platform wrench of joint torques.
 
@@ -166,6 +181,7 @@ class Model(Protocol):
           (3,) `(fx [N], fy [N], mz [N m])`.
         """
 
+    @abc.abstractmethod
     def inverse_dynamics(
         self, params: RobotParams, observation: Observation, joint_acceleration: Array
     ) -> Array:
@@ -180,6 +196,7 @@ class Model(Protocol):
           (3,) actuator torques [N m].
         """
 
+    @abc.abstractmethod
     def inverse_dynamics_task(
         self, params: RobotParams, observation: Observation, pose_acceleration: Array
     ) -> Array:
@@ -193,12 +210,3 @@ class Model(Protocol):
         Returns:
           (3,) actuator torques [N m].
         """
-
-
-def controlled_rates_apart(
-    model: Model, params: RobotParams, state: Phase, torque: Callable[[Observation], Array]
-) -> tuple[Phase, Observation, Array]:
-    """`Model.controlled_rates` of a model whose observation shares nothing with its rates."""
-    observation = model.observe(params, state)
-    tau = torque(observation)
-    return model.vector_field(params, state, tau), observation, tau

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -37,8 +36,8 @@ from rrr3jax.dynamics.base import (
     CONSTRAINT_SINGULAR,
     OK,
     Diagnostics,
+    Model,
     Observation,
-    controlled_rates_apart,
 )
 from rrr3jax.dynamics.health import configuration_diagnostics
 from rrr3jax.kinematics.jacobians import platform_wrench
@@ -314,7 +313,7 @@ def _min_pivot(s: Array) -> Array:
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class ConstrainedModel:
+class ConstrainedModel(Model):
     """Full closed-chain dynamics in redundant coordinates with loop-closure constraints.
 
     Attributes:
@@ -323,8 +322,6 @@ class ConstrainedModel:
       projection_iterations: Gauss-Newton iterations of the projection (static, >= 1).
       pivot_threshold: smallest Cholesky pivot of `Phi_q M^-1 Phi_q^T` below which the
         state is reported `CONSTRAINT_SINGULAR` (static).
-      stage_loop: whether a multi-stage integrator loops over one compiled copy of the
-        rate (static; see `rrr3jax.integrators.chained_stages`); True, as for `TaskModel`.
     """
 
     baumgarte: tuple[float, float] = dataclasses.field(
@@ -332,7 +329,6 @@ class ConstrainedModel:
     )
     projection_iterations: int = dataclasses.field(default=2, metadata=dict(static=True))
     pivot_threshold: float = dataclasses.field(default=1e-9, metadata=dict(static=True))
-    stage_loop: bool = dataclasses.field(default=True, metadata=dict(static=True))
 
     def __post_init__(self):
         if not (isinstance(self.projection_iterations, int) and self.projection_iterations >= 1):
@@ -365,12 +361,6 @@ class ConstrainedModel:
         """The `theta` and `X` parts of `q` and `qdot` (no computation)."""
         q, qdot = state
         return Observation(q[:3], qdot[:3], q[6:], qdot[6:])
-
-    def controlled_rates(
-        self, params: RobotParams, state: Phase, torque: Callable[[Observation], Array]
-    ) -> tuple[Phase, Observation, Array]:
-        """`(vector_field(tau), observe(state), tau)`: the observation is a slice of the state."""
-        return controlled_rates_apart(self, params, state, torque)
 
     def energy(self, params: RobotParams, state: Phase) -> Array:
         """`qdot^T M qdot / 2 + V(q)` () [J]."""

@@ -29,7 +29,6 @@ constant (eq. 19 "Jx, Jq constant"). The pose deviation is `X = J q`,
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -37,7 +36,7 @@ from jax import Array
 
 from rrr3jax.algebra.linalg import det3, solve3
 from rrr3jax.algebra.phase import Phase
-from rrr3jax.dynamics.base import OK, Diagnostics, Observation, controlled_rates_apart
+from rrr3jax.dynamics.base import OK, Diagnostics, Model, Observation
 from rrr3jax.kinematics.ik import inverse_kinematics, working_modes_of
 from rrr3jax.kinematics.jacobians import jacobian_q_diagonal, jacobian_x
 from rrr3jax.kinematics.positions import closure_error
@@ -49,21 +48,16 @@ READINGS = ("eq31", "eq32_34")
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class PaperModel:
+class PaperModel(Model):
     """The paper's constant-Jacobian model.
 
     Attributes:
       linearization_pose: (3,) pose `X0` where `Jx`, `Jq` are taken [m, m, rad] (a leaf).
       reading: `"eq31"` or `"eq32_34"` (static), see the module docstring.
-      stage_loop: whether a multi-stage integrator loops over one compiled copy of the
-        rate (static; see `rrr3jax.integrators.chained_stages`). False: the rate is a
-        few 3x3 products, which take less time than the loop's iterations
-        (`python benchmarks/studies/stage_loop.py`).
     """
 
     linearization_pose: Array
     reading: str = dataclasses.field(default="eq31", metadata=dict(static=True))
-    stage_loop: bool = dataclasses.field(default=False, metadata=dict(static=True))
 
     def __post_init__(self):
         if self.reading not in READINGS:
@@ -118,12 +112,6 @@ class PaperModel:
         q, qdot = state
         return Observation(q, qdot, jac @ q, jac @ qdot)
 
-    def controlled_rates(
-        self, params: RobotParams, state: Phase, torque: Callable[[Observation], Array]
-    ) -> tuple[Phase, Observation, Array]:
-        """`(vector_field(tau), observe(state), tau)`: the two share nothing worth merging."""
-        return controlled_rates_apart(self, params, state, torque)
-
     def energy(self, params: RobotParams, state: Phase) -> Array:
         """`qdot^T D_q qdot / 2 - m_p gravity . (J q)_xy` (eq. 27), relative to `X0`.
 
@@ -135,14 +123,6 @@ class PaperModel:
         kinetic = 0.5 * jnp.sum(params.inertia.rotor * qdot**2)
         energy = kinetic - jnp.dot(self._gravity_wrench(params), jac @ q)
         return energy if self.reading == "eq31" else jnp.full_like(energy, jnp.nan)
-
-    def project(self, params: RobotParams, state: Phase) -> Phase:
-        """`state` unchanged: the deviations `q` are minimal coordinates."""
-        return state
-
-    def settle(self, params: RobotParams, state: Phase) -> tuple[Phase, Array]:
-        """`(state, OK)`: nothing to project, and the linear model never fails."""
-        return state, self.status(params, state)
 
     def status(self, params: RobotParams, state: Phase) -> Array:
         """`OK` () int32 always: the linear model has no singularity of its own."""

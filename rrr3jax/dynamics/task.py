@@ -19,7 +19,14 @@ from jax import Array
 
 from rrr3jax.algebra.phase import Phase
 from rrr3jax.dynamics import bodies, reduced
-from rrr3jax.dynamics.base import NOT_ASSEMBLED, OK, TYPE_I_SINGULAR, Diagnostics, Observation
+from rrr3jax.dynamics.base import (
+    NOT_ASSEMBLED,
+    OK,
+    TYPE_I_SINGULAR,
+    Diagnostics,
+    Model,
+    Observation,
+)
 from rrr3jax.dynamics.health import configuration_diagnostics
 from rrr3jax.kinematics.jacobians import platform_wrench
 from rrr3jax.robots.params import RobotParams
@@ -27,7 +34,7 @@ from rrr3jax.robots.params import RobotParams
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class TaskModel:
+class TaskModel(Model):
     """Full closed-chain dynamics in task-space coordinates `Phase(X, Xdot)`.
 
     Attributes:
@@ -39,14 +46,9 @@ class TaskModel:
         5e-4 J at 0.005, and a step of dt = 1e-3 s jumps from 0.02 past the
         singularity (`NOT_ASSEMBLED`). Hence 0.1 (an elbow 5.7 degrees from stretched
         or folded); use `ConstrainedModel` to go closer or through.
-      stage_loop: whether a multi-stage integrator loops over one compiled copy of the
-        rate (static; see `rrr3jax.integrators.chained_stages`). The rate is large, so
-        True: compile time falls, the forward pass runs as fast
-        (`python benchmarks/studies/stage_loop.py`).
     """
 
     type_i_threshold: float = dataclasses.field(default=0.1, metadata=dict(static=True))
-    stage_loop: bool = dataclasses.field(default=True, metadata=dict(static=True))
 
     def initial_state(self, params: RobotParams, pose: Array, pose_rate: Array) -> Phase:
         """`Phase(pose (3,), twist (3,))` as given: the pose is the coordinate."""
@@ -77,14 +79,6 @@ class TaskModel:
         """Kinetic plus potential energy () [J] of the assembled chains and platform."""
         a = reduced.assemble(params, state.position, state.velocity)
         return bodies.kinetic_energy(params, a.q, a.qdot) + bodies.potential_energy(params, a.q)
-
-    def project(self, params: RobotParams, state: Phase) -> Phase:
-        """`state` unchanged: the pose is a minimal coordinate, with no drift to remove."""
-        return state
-
-    def settle(self, params: RobotParams, state: Phase) -> tuple[Phase, Array]:
-        """`(state, status(state))` (nothing to project)."""
-        return state, self.status(params, state)
 
     def status(self, params: RobotParams, state: Phase) -> Array:
         """() int32 status: `NOT_ASSEMBLED`, `TYPE_I_SINGULAR` or `OK`.

@@ -12,21 +12,13 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from rrr3jax.algebra.safe_math import unwrap_near
-from rrr3jax.controllers.references import Motion
+from rrr3jax.controllers.references import Motion, joint_motion, path_motion
 from rrr3jax.kinematics.ik import inverse_kinematics
 from rrr3jax.robots.params import RobotParams
-
-
-def _derivatives(path, t: Array) -> Motion:
-    rate_of = lambda s: jax.jvp(path, (s,), (jnp.ones_like(s),))  # noqa: E731
-    (value, rate), (_, acceleration) = jax.jvp(rate_of, (t,), (jnp.ones_like(t),))
-    return Motion(value, rate, acceleration)
 
 
 class MultiSinePose(NamedTuple):
@@ -52,20 +44,14 @@ class MultiSinePose(NamedTuple):
 
     def pose(self, params: RobotParams, t: Array) -> Motion:
         """Pose, twist and acceleration at time `t` () [s] (`params` unused)."""
-        return _derivatives(self._pose_at, jnp.asarray(t, self.center.dtype))
+        return path_motion(self._pose_at, jnp.asarray(t, self.center.dtype))
 
     def joints(self, params: RobotParams, t: Array) -> Motion:
-        """Joint motion at time `t` () [s], by inverse kinematics of the pose for `params`.
-
-        The angles are unwrapped near `theta_start`; rates and accelerations are
-        their derivatives in t.
-        """
-
-        def theta_at(s):
-            theta = inverse_kinematics(params.geometry, self._pose_at(s)).theta
-            return unwrap_near(theta, self.theta_start)
-
-        return _derivatives(theta_at, jnp.asarray(t, self.center.dtype))
+        """Joint motion at time `t` () [s], by inverse kinematics of the pose for `params`
+        (`rrr3jax.controllers.references.joint_motion`)."""
+        return joint_motion(
+            params, self._pose_at, self.theta_start, jnp.asarray(t, self.center.dtype)
+        )
 
 
 def multisine_pose(

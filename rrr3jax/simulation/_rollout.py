@@ -21,7 +21,7 @@ from rrr3jax import integrators
 from rrr3jax.algebra.phase import Phase
 from rrr3jax.dynamics.base import NON_FINITE, OK, Observation
 from rrr3jax.simulation._simulation import Simulation
-from rrr3jax.simulation._xla import steps_per_loop
+from rrr3jax.simulation._xla import stage_loop, steps_per_loop
 
 
 class State(NamedTuple):
@@ -124,7 +124,7 @@ def step(sim: Simulation, state: State) -> State:
     phase, work = state.phase, state.work
     augmented = Phase((phase.position, work), (phase.velocity, jnp.zeros_like(work)))
     (position, new_work), (velocity, _) = integrators.get(sim.integrator)(
-        field, augmented, t, dt, stage_loop=model.stage_loop
+        field, augmented, t, dt, stage_loop=stage_loop(model, sim.stage_loop)
     )
     new_phase, settled = model.settle(params, Phase(position, velocity))
     finite = jnp.all(jnp.isfinite(new_phase.position)) & jnp.all(jnp.isfinite(new_phase.velocity))
@@ -177,7 +177,7 @@ def rollout(sim: Simulation) -> Trajectory:
     """
     advance = lambda state, _: (step(sim, state), None)  # noqa: E731
     body = jax.checkpoint(advance) if sim.checkpoint else advance
-    group = steps_per_loop(sim.save_every, sim.model.stage_loop)
+    group = steps_per_loop(sim.save_every, stage_loop(sim.model, sim.stage_loop))
 
     def block(state, _):
         if 1 < group < sim.save_every:  # a group of 1 would only nest a loop of one step

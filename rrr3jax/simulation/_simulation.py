@@ -98,16 +98,20 @@ class Simulation:
         controller, with the sensor noise of `actuation`) (static).
       checkpoint: make reverse-mode differentiation store a step's state, not its
         intermediates, and recompute the step from it (`jax.checkpoint` on each
-        step). Without it, a model with `stage_loop` still stores only each
+        step). Without it, a model whose stages loop (`stage_loop`) still stores only each
         integrator stage's input (see `integrators.chained_stages`; the constrained
         model's `settle` stores its settled state). With several saved samples it
         also keeps only one state per saved sample and recomputes the `save_every`
         steps between them: memory then grows with the saved samples plus
         `save_every`, not the steps, for one more forward pass (static).
+      stage_loop: a multi-stage integrator evaluates the rate in a loop over one
+        compiled copy of it (True) or inlines its stages (False); the results agree to
+        rounding. None: the choice of `rrr3jax.simulation._xla.stage_loop` for the
+        model (static).
 
     Raises:
-      ValueError: for an unknown integrator or control mode, or a `num_steps` that is
-        not a positive multiple of `save_every`.
+      ValueError: for an unknown integrator or control mode, a `num_steps` that is
+        not a positive multiple of `save_every`, or a `stage_loop` not a bool or None.
     """
 
     model: Model
@@ -123,6 +127,7 @@ class Simulation:
     integrator: str = _static("rk4")
     control: str = _static("continuous")
     checkpoint: bool = _static(False)
+    stage_loop: bool | None = _static(None)
 
     def __post_init__(self):
         if self.control not in CONTROL_MODES:
@@ -133,6 +138,8 @@ class Simulation:
             raise ValueError(
                 f"unknown integrator {self.integrator!r}: choose one of {integrators.NAMES}"
             )
+        if self.stage_loop not in (None, True, False):
+            raise ValueError(f"stage_loop={self.stage_loop!r}: give True, False or None")
         steps, every = self.num_steps, self.save_every
         if not (isinstance(steps, int) and isinstance(every, int)) or (
             steps < 1 or every < 1 or steps % every
