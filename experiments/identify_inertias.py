@@ -56,8 +56,8 @@ from rrr3jax.identification import (  # noqa: E402
 )
 from rrr3jax.identification.data import smoothing_penalties  # noqa: E402
 from rrr3jax.identification.excitation import excitation_data, multisine_pose  # noqa: E402
-from rrr3jax.identification.report import write_report  # noqa: E402
 from rrr3jax.identification.study import noise_study  # noqa: E402
+from rrr3jax.identification.summary import write_report  # noqa: E402
 from rrr3jax.simulation import Simulation  # noqa: E402
 
 TRUE_INERTIA = dict(

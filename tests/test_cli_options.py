@@ -163,8 +163,8 @@ import matplotlib
 
 before = matplotlib.get_backend()
 import rrr3jax.viz.animation, rrr3jax.viz.plotting, rrr3jax.viz.report
-import rrr3jax.identification.report
-import rrr3jax.reproduce.report, rrr3jax.cli.sweep, rrr3jax.cli.tune
+import rrr3jax.identification.summary
+import rrr3jax.reproduce.document, rrr3jax.cli.sweep, rrr3jax.cli.tune
 from rrr3jax.viz.plotting import save_loss_histories
 
 history = [dict(iteration=0, loss=1.0), dict(iteration=1, loss=0.5)]

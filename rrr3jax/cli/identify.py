@@ -76,7 +76,7 @@ def run(args) -> int:
         identify,
         read_measurements,
     )
-    from rrr3jax.identification.report import write_report
+    from rrr3jax.identification.summary import write_report
     from rrr3jax.simulation import Simulation
 
     estimators = tuple(e.strip() for e in args.estimators.split(",") if e.strip())

@@ -48,8 +48,8 @@ from rrr3jax.identification.regressor import linear_parameters as linear_paramet
 from rrr3jax.identification.regressor import params_from_linear as params_from_linear
 from rrr3jax.identification.regressor import regressor as regressor
 from rrr3jax.identification.regressor import stacked_regressor as stacked_regressor
-from rrr3jax.identification.report import write_report as write_report
 from rrr3jax.identification.samples import Samples as Samples
 from rrr3jax.identification.samples import prepare as prepare
 from rrr3jax.identification.study import Study as Study
 from rrr3jax.identification.study import noise_study as noise_study
+from rrr3jax.identification.summary import write_report as write_report

@@ -20,19 +20,17 @@ from typing import NamedTuple
 
 import numpy as np
 
+from rrr3jax.io.results import COLUMNS, write_csv
+
 MIN_SAMPLES = 10
-GROUPS = {
-    "theta": ("theta1", "theta2", "theta3"),
-    "theta_rate": ("thetadot1", "thetadot2", "thetadot3"),
-    "theta_accel": ("thetaddot1", "thetaddot2", "thetaddot3"),
-    "tau": ("tau1", "tau2", "tau3"),
-}
-# Written by `rrr3jax simulate --csv` (rrr3jax.io.results.save_csv) and not needed here.
+GROUPS = {name: COLUMNS[name] for name in ("theta", "theta_rate", "theta_accel", "tau")}
+"""The measured fields and their CSV columns (`rrr3jax.io.results.COLUMNS`)."""
+_UNMEASURED = ("pose", "pose_rate", "platform_wrench", "working_modes")
 IGNORED_COLUMNS = (
-    "x", "y", "phi", "xdot", "ydot", "phidot", "tau_x_fx", "tau_x_fy", "tau_x_mz",
-    "energy", "work", "type_i_margin", "type_ii_margin", "mode1", "mode2", "mode3",
-    "assembly_sign", "closure", "status",
+    *(column for name in _UNMEASURED for column in COLUMNS[name]),
+    "energy", "work", "type_i_margin", "type_ii_margin", "assembly_sign", "closure", "status",
 )  # fmt: skip
+"""Columns of `rrr3jax simulate --csv` (`rrr3jax.io.results.save_csv`) not needed here."""
 _KNOWN = ("t", *(c for group in GROUPS.values() for c in group))
 
 
@@ -230,7 +228,7 @@ def read_measurements(path: str | Path) -> Measurements:
 
 
 def write_measurements(path: str | Path, data: Measurements) -> None:
-    """Writes a trajectory CSV that `read_measurements` reads back exactly.
+    """Writes a trajectory CSV that `read_measurements` reads back exactly, atomically.
 
     Columns `t`, `theta1..3` and the groups of `data` that are not None, at 17
     significant digits.
@@ -241,8 +239,7 @@ def write_measurements(path: str | Path, data: Measurements) -> None:
         if value is not None:
             names.extend(group)
             columns.append(np.asarray(value, float))
-    table = np.concatenate(columns, 1)
-    np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    write_csv(path, names, np.concatenate(columns, 1))
 
 
 def derivatives(

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -13,15 +15,18 @@ from rrr3jax.simulation import Trajectory
 
 FORMAT = "rrr3jax-trajectory"
 FORMAT_VERSION = 1
-_COLUMN_NAMES = {
+COLUMNS = {
     "theta": ("theta1", "theta2", "theta3"),
     "theta_rate": ("thetadot1", "thetadot2", "thetadot3"),
+    "theta_accel": ("thetaddot1", "thetaddot2", "thetaddot3"),
     "pose": ("x", "y", "phi"),
     "pose_rate": ("xdot", "ydot", "phidot"),
     "tau": ("tau1", "tau2", "tau3"),
     "platform_wrench": ("tau_x_fx", "tau_x_fy", "tau_x_mz"),
     "working_modes": ("mode1", "mode2", "mode3"),
 }
+"""The CSV columns of every (3,)-valued field: one table of names for the trajectories
+`save_csv` writes and the measurements `rrr3jax.identification` reads and writes."""
 
 
 def check_output_path(path: str | Path, force: bool) -> Path:
@@ -119,8 +124,8 @@ def csv_table(arrays: dict[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
     names, columns = [], []
     for name, value in arrays.items():
         value = np.asarray(value, dtype=float)
-        if name in _COLUMN_NAMES:
-            names.extend(_COLUMN_NAMES[name])
+        if name in COLUMNS:
+            names.extend(COLUMNS[name])
             columns.extend(value.T)
         else:
             names.append(name)
@@ -128,11 +133,24 @@ def csv_table(arrays: dict[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
     return names, np.stack(columns, 1)
 
 
-def save_csv(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
-    """Writes the per-sample arrays of one trajectory as CSV atomically (see `csv_table`)."""
-    names, table = csv_table(arrays)
+def write_csv(path: str | Path, names: Sequence[str], table: np.ndarray) -> None:
+    """Writes a CSV atomically, in the one dialect of rrr3jax's files.
+
+    A header of `names` (quoted where one holds a comma, e.g. `geometry.base[2,1]`), then
+    a line per row of `table` (N, len(names)), each number at 17 significant digits
+    (read back exactly), lines ending in `\\n`.
+    """
+    rows = np.asarray(table, float)
 
     def write(tmp):
-        np.savetxt(tmp, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+        with open(tmp, "w", newline="") as file:
+            out = csv.writer(file, lineterminator="\n")
+            out.writerow(names)
+            out.writerows([[f"{x:.17g}" for x in row] for row in rows])
 
     atomic_write(path, write)
+
+
+def save_csv(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """Writes the per-sample arrays of one trajectory as CSV atomically (see `csv_table`)."""
+    write_csv(path, *csv_table(arrays))

@@ -27,7 +27,13 @@ from rrr3jax.reproduce.cases import Case as Case
 from rrr3jax.reproduce.claims import STEP
 from rrr3jax.reproduce.claims import StepSummary as StepSummary
 from rrr3jax.reproduce.claims import summarize as summarize
-from rrr3jax.reproduce.report import fmt_time, fmt_vec, save_comparison, tuned_section, write_report
+from rrr3jax.reproduce.document import (
+    fmt_time,
+    fmt_vec,
+    save_comparison,
+    tuned_section,
+    write_report,
+)
 from rrr3jax.reproduce.tuned import WARM_LOSS, Tuned, tune_design
 
 PAPER_MODEL = dict(kind="paper", reading="eq31")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import csv
 import dataclasses
 import time
 import tomllib
@@ -13,6 +12,7 @@ import jax
 import numpy as np
 
 from rrr3jax import robots
+from rrr3jax.io import results as io_results
 from rrr3jax.reproduce.claims import PAPER_KD, PAPER_KP, STEP, StepSummary, summarize
 from rrr3jax.robots.config import Config, config_from_dict
 
@@ -133,10 +133,7 @@ def write_csv(path: Path, arrays: dict) -> None:
     rows = np.column_stack(
         [arrays["t"], arrays["q"], arrays["error"], arrays["tau"], arrays["tau_x"]]
     )
-    with path.open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(names)
-        writer.writerows(rows.tolist())
+    io_results.write_csv(path, names, rows)
 
 
 def run_case(case: Case, out_dir: Path) -> tuple[dict, StepSummary, float]:

@@ -33,7 +33,6 @@ Examples:
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import hashlib
 import json
@@ -45,7 +44,7 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 
-from rrr3jax.io.results import atomic_write
+from rrr3jax.io.results import atomic_write, write_csv
 from rrr3jax.simulation import Simulation
 from rrr3jax.sweeps._sweep import Chunk, Plan, SweepOptions, SweepResult, plan, sweep
 from rrr3jax.sweeps.batches import Batch
@@ -151,14 +150,6 @@ def _write_npz(path: Path, arrays: dict) -> None:
             np.savez(file, **arrays)
 
     atomic_write(path, write)
-
-
-def _write_csv(path, columns: dict[str, np.ndarray]) -> None:
-    table = np.stack([np.asarray(v, float) for v in columns.values()], 1)
-    with open(path, "w", newline="") as file:
-        out = csv.writer(file)
-        out.writerow(columns)
-        out.writerows([[f"{x:.17g}" for x in row] for row in table])
 
 
 def _write_chunk(folder: Path, chunk: Chunk, digest: str) -> None:
@@ -278,7 +269,8 @@ class StoredSweep:
         columns = result.columns()
         metadata = np.array(json.dumps(complete))
         _write_npz(self.folder / METRICS, columns | dict(metadata=metadata))
-        atomic_write(self.folder / TABLE, lambda tmp: _write_csv(tmp, columns))
+        table = np.stack([np.asarray(v, float) for v in columns.values()], 1)
+        write_csv(self.folder / TABLE, list(columns), table)
         if result.trajectories:
             _write_npz(self.folder / TRAJECTORIES, result.trajectories)
         _write_json(self.folder / MANIFEST, complete)
