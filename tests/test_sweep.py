@@ -22,7 +22,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import rrr3jax.cli.sweep as cli_sweep
 from rrr3jax import kinematics
 from rrr3jax.cli import main
 from rrr3jax.robots.config import config_from_dict
@@ -31,6 +30,7 @@ from rrr3jax.sweeps import SweepOptions, plan, sweep
 from rrr3jax.sweeps import store as sweep_store
 from rrr3jax.sweeps.batches import grid, samples
 from rrr3jax.sweeps.store import FolderError, load_stored, run_stored
+from rrr3jax.viz.studies import HEATMAP_METRICS
 
 DT, STEPS = 0.002, 200  # 0.4 s
 TARGET = [0.76, 0.44, 0.01]
@@ -393,7 +393,7 @@ def test_cli_writes_tables_heatmaps_and_summary(config_path, tmp_path, capsys, g
     header = (out / "metrics.csv").read_text().splitlines()[0]
     assert header.startswith("gains.kp,gains.kd[1],settling_time,")
     assert len((out / "metrics.csv").read_text().splitlines()) == 7
-    for metric in cli_sweep.HEATMAP_METRICS:
+    for metric in HEATMAP_METRICS:
         assert (out / f"heatmap_{metric}.png").stat().st_size > 1000
     manifest = json.loads((out / "sweep.json").read_text())
     assert manifest["status"] == "complete" and manifest["num_chunks"] == 2

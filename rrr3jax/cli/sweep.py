@@ -23,8 +23,6 @@ import numpy as np
 from rrr3jax.cli.common import add_config_argument, dtype_of, load
 from rrr3jax.cli.progress import add_quiet_argument
 
-HEATMAP_METRICS = ("settling_time", "overshoot", "iae", "status")
-"""The metrics drawn as `DIR/heatmap_<metric>.png` for a two-dimensional grid."""
 _MAXIMIZED = ("min_type_i_margin", "min_type_ii_margin")
 _FOLDER_MESSAGES = {  # for each `rrr3jax.sweeps.store.FolderError.reason`
     "no_manifest": "{folder}: no sweep.json to resume; run without --resume",
@@ -157,75 +155,6 @@ def _identity(config, batch, recorded: dict):
     return Identity(digest, str(config.source), recorded)
 
 
-def _log_spaced(values: np.ndarray) -> bool:
-    return (
-        len(values) > 2
-        and np.all(values > 0)
-        and np.allclose(np.diff(np.log(values)), np.log(values[1] / values[0]))
-    )
-
-
-def _edges(values: np.ndarray, log: bool) -> np.ndarray:
-    v = np.log(values) if log else values.astype(float)
-    if len(v) == 1:
-        edges = np.array([v[0] - 0.5, v[0] + 0.5])
-    else:
-        middle = 0.5 * (v[1:] + v[:-1])
-        edges = np.concatenate([[2 * v[0] - middle[0]], middle, [2 * v[-1] - middle[-1]]])
-    return np.exp(edges) if log else edges
-
-
-def save_heatmaps(folder: Path, result, metrics=HEATMAP_METRICS) -> list[Path]:
-    """Writes `heatmap_<metric>.png` into `folder` for each of `metrics` over a
-    two-dimensional grid of scalars; returns their paths (none for other batches).
-
-    Args:
-      folder: an existing folder.
-      result: the `SweepResult` of a grid of two named scalars (log-spaced axes are
-        drawn on log scales).
-      metrics: names of `rrr3jax.simulation.metrics.METRIC_NAMES` to draw ("status" as categories).
-    """
-    from matplotlib import colormaps
-    from matplotlib.colors import BoundaryNorm, ListedColormap
-    from matplotlib.figure import Figure
-
-    from rrr3jax.dynamics.base import STATUS_NAMES
-    from rrr3jax.simulation.metrics import METRIC_UNITS
-
-    batch = result.batch
-    if batch.kind != "grid" or len(batch.names) != 2 or any(v.ndim != 1 for v in batch.values):
-        return []
-    (xname, yname), (xs, ys) = result.leaves, batch.values
-    xlog, ylog = _log_spaced(xs), _log_spaced(ys)
-    paths = []
-    for metric in metrics:
-        values = result.on_grid(metric).astype(float).T  # rows: y (the second name)
-        fig = Figure(figsize=(6, 4.8), layout="constrained")
-        ax = fig.subplots()
-        if metric == "status":
-            codes = sorted(STATUS_NAMES)
-            cmap = ListedColormap(colormaps["tab10"].colors[: len(codes)])
-            norm = BoundaryNorm(np.arange(len(codes) + 1) - 0.5, len(codes))
-            mesh = ax.pcolormesh(_edges(xs, xlog), _edges(ys, ylog), values, cmap=cmap, norm=norm)
-            bar = fig.colorbar(mesh, ax=ax, ticks=codes)
-            bar.ax.set_yticklabels([STATUS_NAMES[c] for c in codes])
-        else:
-            shown = np.ma.masked_invalid(values)
-            cmap = colormaps["viridis"].with_extremes(bad="0.8")
-            mesh = ax.pcolormesh(_edges(xs, xlog), _edges(ys, ylog), shown, cmap=cmap)
-            fig.colorbar(mesh, ax=ax, label=f"{metric} [{METRIC_UNITS[metric]}]")
-            if np.any(~np.isfinite(values)):
-                ax.set_title(f"{metric} (grey: not reached or undefined)", fontsize=9)
-        ax.set_xscale("log" if xlog else "linear")
-        ax.set_yscale("log" if ylog else "linear")
-        ax.set_xlabel(xname)
-        ax.set_ylabel(yname)
-        path = folder / f"heatmap_{metric}.png"
-        fig.savefig(path, dpi=110)
-        paths.append(path)
-    return paths
-
-
 def _batch_of(args):
     from rrr3jax.sweeps.batches import grid, samples
 
@@ -321,6 +250,7 @@ def run(args) -> int:
     from rrr3jax.cli.progress import note, progress_bar
     from rrr3jax.dynamics.base import STATUS_NAMES
     from rrr3jax.sweeps import store as sweep_store
+    from rrr3jax.viz.studies import save_heatmaps
 
     writer = jax.process_index() == 0
     stored = _prepared(args)

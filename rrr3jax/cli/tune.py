@@ -134,66 +134,6 @@ def _loss(args, sim, duration: float):
     )
 
 
-def save_loss_history(path, history: list[dict], title: str = "") -> None:
-    """Writes a PNG of the loss and the gradient norm (log scales) against the iteration.
-
-    Args:
-      path: the PNG file to write.
-      history: `TuneResult.history`: dicts with `iteration`, `loss`, `grad_norm`.
-      title: the figure's title.
-    """
-    from matplotlib.figure import Figure
-
-    it = [r["iteration"] for r in history]
-    fig = Figure(figsize=(9, 3.5))
-    axes = fig.subplots(1, 2)
-    axes[0].semilogy(it, [r["loss"] for r in history], "o-", ms=3)
-    axes[0].set_ylabel("loss")
-    axes[1].semilogy(it, [max(r["grad_norm"], 1e-300) for r in history], "o-", ms=3, color="C1")
-    axes[1].set_ylabel("gradient norm")
-    for ax in axes:
-        ax.set_xlabel("iteration")
-        ax.grid(alpha=0.3)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-
-
-def save_before_after(path, t, target, responses: dict, title: str = "") -> None:
-    """Writes a PNG of the joint error `target - theta` and the torques of each response.
-
-    Args:
-      path: the PNG file to write.
-      t: (N,) sample times [s].
-      target: (N, 3) reference joint angles [rad].
-      responses: name -> (theta (N, 3) [rad], tau (N, 3) [N m]), drawn in line styles
-        dashed, solid, dotted, dash-dotted in order.
-      title: the figure's title.
-    """
-    from matplotlib.figure import Figure
-
-    colors = ("C0", "C1", "C2")
-    styles = ("--", "-", ":", "-.")
-    fig = Figure(figsize=(7.5, 6))
-    axes = fig.subplots(2, 1, sharex=True)
-    for k, (name, (theta, tau)) in enumerate(responses.items()):
-        style = styles[k % len(styles)]
-        error = np.asarray(target) - np.asarray(theta)
-        for j in range(3):
-            label = f"{name}, joint {j + 1}"
-            axes[0].plot(t, error[:, j], style, color=colors[j], label=label)
-            axes[1].plot(t, np.asarray(tau)[:, j], style, color=colors[j], label=label)
-    axes[0].set_ylabel("error of q [rad]")
-    axes[1].set_ylabel(r"$\tau_q$ [N m]")
-    axes[1].set_xlabel("t [s]")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, ncol=2)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-
-
 def _plain(value):
     return np.asarray(value).tolist()
 
@@ -219,6 +159,7 @@ def run(args) -> int:
     from rrr3jax.simulation.metrics import response_metrics
     from rrr3jax.tuning import TuneOptions, evaluate, tune
     from rrr3jax.tuning.losses import reference_angles
+    from rrr3jax.viz.studies import save_before_after, save_loss_history
 
     if not args.out.parent.is_dir():
         raise ValueError(

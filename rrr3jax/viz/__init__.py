@@ -1,2 +1,3 @@
-"""Viz layer: figures (`plotting`), animations (`animation`) and the one-page report of a
-result (`report`). Nothing here chooses a Matplotlib backend; the command line does."""
+"""Viz layer: figures of a result (`plotting`) and of studies (`studies`: sweep heatmaps,
+tuning histories), animations (`animation`) and the one-page report of a result
+(`report`). Nothing here chooses a Matplotlib backend; the command line does."""
