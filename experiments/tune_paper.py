@@ -83,7 +83,7 @@ def response(sim, loss, gains) -> dict:
         theta=np.asarray(one.theta),
         tau=np.asarray(one.tau),
         metrics={k: float(v) for k, v in metrics._asdict().items()},
-        loss=float(sum(w * terms[n][0] for n, w in loss.weights().items())),
+        loss=float(loss.total(terms)[0]),
     )
 
 

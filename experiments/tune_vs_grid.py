@@ -99,7 +99,7 @@ def main(argv=None) -> int:
     }
     rows, panels = [], {}
     for name, loss in LOSSES.items():
-        values = sum(w * terms[k] for k, w in loss.weights().items())
+        values = loss.total(terms)
         best = np.unravel_index(np.argmin(values), values.shape)
         best_gains = (kp_grid[best], kd_grid[best])
         runs = {}

@@ -220,7 +220,7 @@ def run(args) -> int:
         metrics = response_metrics(one, target, band=loss.band)
         responses[name] = (np.asarray(one.theta), np.asarray(one.tau))
         summaries[name] = dict(
-            loss=float(sum(w * terms[n][0] for n, w in loss.weights().items())),
+            loss=float(loss.total(terms)[0]),
             terms={n: float(v[0]) for n, v in terms.items()},
             metrics={n: float(v) for n, v in metrics._asdict().items()},
         )

@@ -121,8 +121,9 @@ def _estimate(method, setup, u, jac, residual, known, solution, t0) -> Estimate:
     info = fisher(jac, residual, known)
     n = param.size
     cov_u = info.covariance[:n, :n]
+    base_of = _base_function(model, report, param)
     g_values = np.asarray(jax.jacfwd(param.values)(u))
-    g_base = np.asarray(jax.jacfwd(_base_function(model, report, param))(u))
+    g_base = np.asarray(jax.jacfwd(base_of)(u))
     cov_base = propagate(cov_u, g_base)
     return Estimate(
         method=method,
@@ -130,7 +131,7 @@ def _estimate(method, setup, u, jac, residual, known, solution, t0) -> Estimate:
         values=np.asarray(param.values(u)),
         standard_errors=standard_errors(propagate(cov_u, g_values)),
         params=param.params(u),
-        base=np.asarray(_base_function(model, report, param)(u)),
+        base=np.asarray(base_of(u)),
         base_standard_errors=standard_errors(cov_base),
         base_covariance=cov_base,
         loss=float(solution.loss),

@@ -171,7 +171,7 @@ class SweepResult:
         metrics = {k: v.copy() for k, v in self.metrics.items()}
         trajectories = {k: v.copy() for k, v in self.trajectories.items()}
         for chunk in chunks:
-            _write_chunk(metrics, trajectories, self.batch.size, chunk)
+            _fill_chunk(metrics, trajectories, self.batch.size, chunk)
         return dataclasses.replace(self, metrics=metrics, trajectories=trajectories)
 
     def on_grid(self, name: str) -> np.ndarray:
@@ -211,6 +211,7 @@ class Plan(NamedTuple):
       chunk_size: elements a chunk (the last may hold fewer). padded: elements a
         compiled call (chunk_size rounded up to a multiple of the device count).
       num_chunks: chunks in the batch. refresh: whether reference joints are recomputed.
+      size: elements in the batch.
     """
 
     leaves: tuple[Leaf, ...]
@@ -219,6 +220,12 @@ class Plan(NamedTuple):
     padded: int
     num_chunks: int
     refresh: bool
+    size: int
+
+    def bounds(self, chunk: int) -> tuple[int, int]:
+        """`(start, stop)`: chunk `chunk` holds the elements `start:stop` of the batch."""
+        start = chunk * self.chunk_size
+        return start, min(start + self.chunk_size, self.size)
 
 
 def _resolved(sim: Simulation, batch: Batch) -> tuple[Leaf, ...]:
@@ -280,6 +287,7 @@ def plan(sim: Simulation, batch: Batch, options: SweepOptions = SweepOptions()) 
         padded=-(-chunk_size // count) * count,
         num_chunks=-(-batch.size // chunk_size),
         refresh=needs_reference_refresh(leaf.name for leaf in leaves),
+        size=batch.size,
     )
 
 
@@ -390,7 +398,7 @@ def sweep(
     shardings = _per_axis(axes, split, replicated)
 
     def chunk_sims(c):
-        start, stop = c * setup.chunk_size, min((c + 1) * setup.chunk_size, batch.size)
+        start, stop = setup.bounds(c)
         copies = _host_copies(nominal, axes, padded, setup.leaves, batch.rows(start, stop))
         return start, stop, _place(copies, shardings)
 
@@ -439,7 +447,7 @@ def sweep(
                 lambda x: x[: stop - start], jax.device_get(result)
             )
             chunk = Chunk(c, start, stop, values, kept, time.perf_counter() - began)
-            _write_chunk(metrics, trajectories, size, chunk)
+            _fill_chunk(metrics, trajectories, size, chunk)
             computed[start:stop] = True
             if on_chunk is not None:
                 on_chunk(chunk)
@@ -471,7 +479,7 @@ def sweep(
     )
 
 
-def _write_chunk(metrics: dict, trajectories: dict, size: int, chunk: Chunk) -> None:
+def _fill_chunk(metrics: dict, trajectories: dict, size: int, chunk: Chunk) -> None:
     """Writes a chunk's results into the (size, ...) arrays of a result, in place; a kept
     field seen first is made, NaN (or -1 for integers) where no chunk has written."""
     for name, value in chunk.metrics.items():

@@ -334,8 +334,7 @@ def prepare(
     finished = {}
     if resume:
         for c in range(setup.num_chunks):
-            start, stop = c * setup.chunk_size, min((c + 1) * setup.chunk_size, batch.size)
-            if (chunk := _read_chunk(folder, c, identity.digest, start, stop)) is not None:
+            if (chunk := _read_chunk(folder, c, identity.digest, *setup.bounds(c))) is not None:
                 finished[c] = chunk
     elif jax.process_index() == 0:
         _check_new_folder(folder, force)

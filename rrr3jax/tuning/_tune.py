@@ -342,19 +342,17 @@ def _tune_on_host(sim, loss, scenarios, z, options: TuneOptions, progress) -> Tu
 
     def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
         start = time.perf_counter()
+        point = unravel(jnp.asarray(x, flat.dtype))
         value, grad = jax.block_until_ready(
-            _value_and_grad(
-                unravel(jnp.asarray(x, flat.dtype)), sim, scenarios, loss, parametrization,
-                options.gradient,
-            )
-        )  # fmt: skip
+            _value_and_grad(point, sim, scenarios, loss, parametrization, options.gradient)
+        )
         seconds.append(time.perf_counter() - start)
         progress.evaluations += 1
         value, grad = float(value), np.asarray(ravel_pytree(grad)[0], np.float64)
         if not (math.isfinite(value) and np.all(np.isfinite(grad))):
             value, grad = math.inf, np.zeros_like(grad)  # the line search backs off
         evaluated[x.tobytes()] = (value, grad)
-        progress.consider(unravel(jnp.asarray(x, flat.dtype)), value)  # line-search points too
+        progress.consider(point, value)  # line-search points too
         return value, grad
 
     def note(x: np.ndarray) -> None:

@@ -201,7 +201,10 @@ class Loss:
             status=jnp.mean((trajectory.status != OK).astype(theta.dtype)),
         )
 
+    def total(self, terms: dict[str, Array]) -> Array:
+        """The weighted sum of `terms` (as `terms` returns them, of any batch shape)."""
+        return sum(weight * terms[name] for name, weight in self.weights().items())
+
     def __call__(self, trajectory: Trajectory, reference, params: RobotParams) -> Array:
         """The weighted sum () of the terms of one trajectory (arguments as for `terms`)."""
-        terms = self.terms(trajectory, reference, params)
-        return sum(weight * terms[name] for name, weight in self.weights().items())
+        return self.total(self.terms(trajectory, reference, params))
