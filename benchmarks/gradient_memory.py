@@ -60,7 +60,7 @@ def simulation_for(model: str, horizon: float) -> Simulation:
     data = config_to_dict(robots.load(ROBOT))
     if model == "paper":
         data["model"] = {"kind": "paper", "reading": "eq31"}
-        data["controller"] = dict(kind="pd_gravity", kp=20.0, kd=3.0, target_joints=[0.005] * 3)
+        data["controller"] = dict(kind="pd_gravity", kp=20.0, kd=3.0, joint_step=0.005)
     else:
         data["model"] = {"kind": "full", "formulation": "constrained"}
         data["controller"] = dict(

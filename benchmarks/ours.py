@@ -72,15 +72,12 @@ def joint_angles(poses: np.ndarray, dtype_name: str = "float64") -> np.ndarray:
     return np.asarray(theta)
 
 
-def set_points(kind: str, dtype_name: str, batch: int) -> jnp.ndarray:
-    """PD targets (B, 3) of the batch (deviations from the linearization for the paper model)."""
+def set_points(dtype_name: str, batch: int) -> jnp.ndarray:
+    """PD targets (B, 3) of the batch [rad] (the same for every kind)."""
     params, home = robot(dtype_name)
-    theta = jnp.asarray(
+    return jnp.asarray(
         joint_angles(set_point_poses(np.asarray(home), batch), dtype_name), params.gravity.dtype
     )
-    if kind == "paper":
-        theta = theta - model_of(kind, dtype_name).linearization(params)[0]
-    return theta
 
 
 def simulation(
@@ -94,7 +91,7 @@ def simulation(
     model=None,
     stage_loop: bool | None = None,
 ) -> Simulation:
-    """One robot of the scenario, the robot of a batch of 1 (`set_points(kind, dtype, 1)`).
+    """One robot of the scenario, the robot of a batch of 1 (`set_points(dtype, 1)`).
 
     Args:
       kind: a simulator of `KINDS`.
@@ -113,7 +110,7 @@ def simulation(
         controller=PD(),
         params=params,
         gains=Gains(jnp.full(3, KP, dtype), jnp.full(3, KD, dtype)),
-        reference=JointSetpoint(set_points(kind, dtype_name, 1)[-1]),
+        reference=JointSetpoint(set_points(dtype_name, 1)[-1]),
         initial=InitialState(home, jnp.zeros(3, dtype)),
         actuation=ideal_actuation(dtype),
         dt=jnp.asarray(dt, dtype),
@@ -129,7 +126,7 @@ def batched(
 ) -> tuple[Simulation, dict]:
     """`(sim, {VARIED: set points (B, 3)})`: the arguments of `simulate_batch` for a batch."""
     return simulation(kind, dtype_name, num_steps=num_steps), {
-        VARIED: set_points(kind, dtype_name, batch)
+        VARIED: set_points(dtype_name, batch)
     }
 
 
@@ -153,7 +150,7 @@ def compile_rollout(sim: Simulation, values, chunk_size="default", mesh=None):
 
 
 def final_pose(output) -> np.ndarray:
-    """Final poses (B, 3) (deviations for the paper model) from a compiled rollout's output."""
+    """Final poses (B, 3) from a compiled rollout's output."""
     return np.asarray(output.pose[:, -1])
 
 
@@ -168,10 +165,7 @@ def state_dtype(output) -> str:
 def theta_trajectory(kind: str, dtype_name: str, dt: float, num_steps: int, save_every: int):
     """Actuated angles (num_steps / save_every + 1, 3) of `simulation(kind, dtype_name)`."""
     sim = simulation(kind, dtype_name, num_steps=num_steps, dt=dt, save_every=save_every)
-    theta = np.asarray(simulate(sim).theta, np.float64)
-    if kind == "paper":
-        theta = theta + np.asarray(sim.model.linearization(sim.params)[0])
-    return theta
+    return np.asarray(simulate(sim).theta, np.float64)
 
 
 # --- Gradients --------------------------------------------------------------------------------

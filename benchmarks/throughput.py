@@ -293,7 +293,7 @@ def section_mujoco(quick: bool) -> dict:
         simulator = baselines.Mujoco(params, np.asarray(home), DT, nthread=nthread)
         try:
             for batch in batches if nthread == 2 else (min(batches[-1], 1024),):
-                targets = np.asarray(ours.set_points("task", "float64", batch))
+                targets = np.asarray(ours.set_points("float64", batch))
                 timing = timed(
                     lambda s=simulator, t=targets: s.final_theta(t, NUM_STEPS),
                     5.0 if quick else 40.0,
@@ -336,7 +336,7 @@ def section_numpy(quick: bool) -> dict:
     ]
     for simulator, batches in plans:
         for batch in batches:
-            targets = np.asarray(ours.set_points("task", "float64", batch))
+            targets = np.asarray(ours.set_points("float64", batch))
             info = {}
 
             def run(simulator=simulator, targets=targets, info=info):
@@ -374,7 +374,7 @@ def section_accuracy(quick: bool) -> dict:
     )
     params, home = ours.robot("float64")
     home = np.asarray(home)
-    target = np.asarray(ours.set_points("task", "float64", 1))[-1]
+    target = np.asarray(ours.set_points("float64", 1))[-1]
     theta_home = ours.joint_angles(home[None])[0]
     robot = baselines.reference_robot()
     times = np.arange(NUM_STEPS + 1) * DT
@@ -525,7 +525,7 @@ def section_gradients(quick: bool) -> dict:
 def _mujoco_fd(quick: bool) -> dict:
     params, home = ours.robot("float64")
     p = ours.parameter_vector()
-    target = np.asarray(ours.set_points("task", "float64", 1))[-1]
+    target = np.asarray(ours.set_points("float64", 1))[-1]
     steps = 1e-5 * np.maximum(np.abs(p), 1e-3)
     points = np.concatenate([p + np.diag(steps), p - np.diag(steps)])
     simulator = baselines.Mujoco(params, np.asarray(home), DT)

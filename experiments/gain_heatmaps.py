@@ -32,7 +32,6 @@ import numpy as np  # noqa: E402
 
 from rrr3jax import robots  # noqa: E402
 from rrr3jax.dynamics.base import STATUS_NAMES  # noqa: E402
-from rrr3jax.kinematics import inverse_kinematics  # noqa: E402
 from rrr3jax.simulation import Simulation  # noqa: E402
 from rrr3jax.sweeps import sweep  # noqa: E402
 from rrr3jax.sweeps.batches import grid  # noqa: E402
@@ -50,14 +49,11 @@ def simulation_for(model: str, controller: str, duration: float, dt: float) -> S
             config.model, kind="paper", formulation=None, reading="eq31",
             linearization_pose=config.initial_pose,
         )  # fmt: skip
-        target = np.full(3, STEP)  # the paper model's joints are deviations
     else:
         model_config = dataclasses.replace(config.model, kind="full", formulation="constrained")
-        home = inverse_kinematics(config.params.geometry, jnp.asarray(config.initial_pose)).theta
-        target = np.asarray(home) + STEP
     controller_config = dataclasses.replace(
         config.controller, kind=controller, kp=np.full(3, 1.0), kd=np.full(3, 0.1),
-        target_joints=target, target_pose=None, trajectory=None,
+        target_joints=None, joint_step=np.full(3, STEP), target_pose=None, trajectory=None,
     )  # fmt: skip
     simulation = dataclasses.replace(config.simulation, duration=duration, dt=dt)
     config = dataclasses.replace(

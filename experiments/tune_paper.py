@@ -62,7 +62,7 @@ def paper_simulation(controller: str, kp: float, kd: float, dt: float, save_ever
     """canonical-1 in the paper's model (eq. 31) stepping every joint by `STEP`."""
     data = config_to_dict(robots.load("canonical-1"))
     data["model"] = {"kind": "paper", "reading": "eq31"}
-    data["controller"] = dict(kind=controller, kp=kp, kd=kd, target_joints=[STEP] * 3)
+    data["controller"] = dict(kind=controller, kp=kp, kd=kd, joint_step=STEP)
     data["simulation"] = dict(duration=DURATION, dt=dt, save_every=save_every, integrator="rk4")
     return Simulation.from_config(config_from_dict(data), jnp.float64)
 
@@ -77,10 +77,10 @@ def closed_form(rotor: float, settling: float) -> tuple[float, float]:
 def response(sim, loss, gains) -> dict:
     trajectories, terms = evaluate(sim.replace(gains=gains), loss)
     one = jax.tree_util.tree_map(lambda a: a[0], trajectories)
-    metrics = response_metrics(one, jnp.full(3, STEP))
+    metrics = response_metrics(one, sim.reference.theta)
     return dict(
         t=np.asarray(one.t),
-        theta=np.asarray(one.theta),
+        q=np.asarray(one.theta - one.theta[0]),
         tau=np.asarray(one.tau),
         metrics={k: float(v) for k, v in metrics._asdict().items()},
         loss=float(loss.total(terms)[0]),
@@ -133,7 +133,7 @@ def main(argv=None) -> int:
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.5))
     for ax, (name, r) in zip(axes.flat, results.items(), strict=True):
         for j in range(3):
-            ax.plot(r["t"], r["theta"][:, j], label=f"q{j + 1}")
+            ax.plot(r["t"], r["q"][:, j], label=f"q{j + 1}")
         ax.axhline(STEP, color="k", lw=0.8, ls="--")
         ax.axhspan(0.98 * STEP, 1.02 * STEP, color="0.85")
         ax.axvline(SETTLING, color="r", lw=0.8, ls=":")

@@ -14,6 +14,7 @@ from rrr3jax.controllers import CircleTrajectory as CircleTrajectory
 from rrr3jax.controllers import ComputedTorque as ComputedTorque
 from rrr3jax.controllers import Gains as Gains
 from rrr3jax.controllers import JointSetpoint as JointSetpoint
+from rrr3jax.controllers import JointStep as JointStep
 from rrr3jax.controllers import NoTorque as NoTorque
 from rrr3jax.controllers import OpenLoop as OpenLoop
 from rrr3jax.controllers import PDGravity as PDGravity

@@ -144,12 +144,19 @@ def test_batch_element_and_grid_draw_their_own_state(simulated, tmp_path):
         _check_frame(grid, frame, geometry, reverse["pose"], reverse["theta"], panel=1)
 
 
-def test_paper_model_is_drawn_at_linearization_plus_deviation(tmp_path):
+def test_a_format_1_paper_model_result_is_drawn_at_linearization_plus_deviation(tmp_path):
+    """Format 1 saved the paper model's deviations from its linearization configuration:
+    zero deviations are drawn at that configuration."""
     arrays = _synthetic()
     x0 = np.array([0.75, 0.40, 0.05])
     data = _config_dict(model=dict(kind="paper", reading="eq31", linearization_pose=x0.tolist()))
     deviation = {**arrays, "theta": arrays["theta"] * 0.0, "pose": arrays["pose"] * 0.0}
     _save(tmp_path / "paper.npz", deviation, data)
+    with np.load(tmp_path / "paper.npz") as saved:  # as format 1 wrote it
+        files = {name: saved[name] for name in saved.files}
+    metadata = json.loads(str(files["metadata"]))
+    files["metadata"] = np.array(json.dumps(dict(metadata, format_version=1)))
+    np.savez(tmp_path / "paper.npz", **files)
     result = load_result(tmp_path / "paper.npz")
     movie = animation.RobotAnimation(result, [0], fps=25, speed=0.1, max_frames=3, dpi=20)
     geometry = result.config.params.geometry

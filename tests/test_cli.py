@@ -233,15 +233,6 @@ BAD_CONFIGS = {
         "simulation.duration: expected a positive",
     ),
     "invalid_toml": ({"[model]": "[model"}, {}, "invalid TOML"),
-    "paper_model_circle": (
-        {
-            MODEL: 'kind = "paper"',
-            CONTROLLER: 'kind = "pd"\n[controller.trajectory]\nkind = "circle"\n'
-            "center = [0.75, 0.43]\nradius = 0.02\nperiod = 1.0",
-        },
-        {},
-        "controller.trajectory: the paper model tracks set points only",
-    ),
     "torque_file_absent": (OPEN_LOOP, {}, "controller.torque_file: no file at 'tau.csv'"),
     "torque_missing_columns": (
         OPEN_LOOP,

@@ -400,16 +400,17 @@ def _paper_setup():
     return model, params, pose0, jac
 
 
-def sampled_run(gains, target, actuation) -> dict:
-    """The paper model (eq. 31) with the PD held over each step (`control="sampled"`); one
-    compilation serves every call."""
+def sampled_run(gains, step, actuation) -> dict:
+    """The paper model (eq. 31) with the PD held over each step (`control="sampled"`) to
+    the set point `theta0 + step` (saved as `target`); one compilation serves every call."""
     model, params, pose0, _ = _paper_setup()
+    theta0 = model.linearization(params)[0]
     sim = Simulation(
         model,
         PD(),
         params,
         gains,
-        JointSetpoint(jnp.asarray(target)),
+        JointSetpoint(theta0 + jnp.asarray(step)),
         InitialState(pose0, jnp.zeros(3)),
         actuation,
         jnp.asarray(DT),
@@ -417,7 +418,8 @@ def sampled_run(gains, target, actuation) -> dict:
         control="sampled",
     )
     trajectory = simulate(sim)
-    return {k: np.asarray(v) for k, v in trajectory._asdict().items() if k != "final_state"}
+    arrays = {k: np.asarray(v) for k, v in trajectory._asdict().items() if k != "final_state"}
+    return dict(arrays, target=np.asarray(sim.reference.theta))
 
 
 def assert_steps_are_driven_by_the_recorded_torque(result):
@@ -437,11 +439,11 @@ def test_torque_limit_saturates_the_applied_torque():
     """Recorded torques are `clip(PD, -limit, limit)` (1e-15), the limit is reached, and
     the motion is the one of the clipped torque."""
     gains = Gains(jnp.asarray(np.full(3, 50.0)), jnp.asarray(np.ones(3)))
-    target = np.array([0.05, -0.04, 0.03])
+    step = np.array([0.05, -0.04, 0.03])
     limit = np.array([0.5, 0.8, 1.2])
     actuation = ideal_actuation()._replace(torque_limit=jnp.asarray(limit))
-    result = sampled_run(gains, target, actuation)
-    pd = 50.0 * (target - result["theta"]) - 1.0 * result["theta_rate"]
+    result = sampled_run(gains, step, actuation)
+    pd = 50.0 * (result["target"] - result["theta"]) - 1.0 * result["theta_rate"]
     np.testing.assert_allclose(result["tau"], np.clip(pd, -limit, limit), rtol=0, atol=1e-15)
     saturated = np.abs(pd) > limit
     assert np.all(np.any(saturated, axis=0)) and not np.all(saturated)
@@ -458,7 +460,7 @@ def noisy(seed: int) -> dict:
 
 
 def test_sensor_noise_is_reproducible_from_the_key_and_zero_mean():
-    """With `Kp = 1`, `Kd = 0` the torque is `-(theta + noise)`: the noise read back from
+    """With `Kp = 1`, `Kd = 0` the torque is `target - (theta + noise)`: the noise read back from
     the recorded torque has zero mean (5 sigma / sqrt(N)) and the configured standard
     deviation (within 25%, 5 standard errors for N = 201), none on joint 3; the same key
     gives the same run bit for bit, another key another run."""
@@ -466,7 +468,7 @@ def test_sensor_noise_is_reproducible_from_the_key_and_zero_mean():
     for name in ("theta", "theta_rate", "tau"):
         np.testing.assert_array_equal(first[name], again[name])
     assert np.max(np.abs(first["tau"] - other["tau"])) > 1e-4
-    noise = -first["tau"] - first["theta"]
+    noise = (first["target"] - first["theta"]) - first["tau"]
     count = noise.shape[0]
     np.testing.assert_array_equal(noise[:, 2], 0.0)
     for joint in (0, 1):

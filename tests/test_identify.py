@@ -265,7 +265,7 @@ def test_paper_model_least_squares(prior):
 
     data = config_to_dict(prior)
     data["model"] = {"kind": "paper", "reading": "eq31"}
-    data["controller"] = {"kind": "pd", "kp": 5.0, "kd": 1.0, "target_joints": [0.05, -0.03, 0.02]}
+    data["controller"] = {"kind": "pd", "kp": 5.0, "kd": 1.0, "joint_step": [0.05, -0.03, 0.02]}
     data["simulation"] = {"duration": 0.2, "dt": 0.001}
     sim = Simulation.from_config(config_from_dict(data))
     run = simulate(sim)

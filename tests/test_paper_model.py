@@ -4,7 +4,9 @@ With the Jacobians held constant the paper's model is linear, and so is the
 closed loop with the paper's PD: `z' = A z + c` for `z = (q, qdot)`. Its exact
 solution is the matrix exponential of the augmented matrix `[[A, c], [0, 0]]`
 (SciPy), built here from each reading's documented formula with NumPy and the
-Jacobians of the independent reference model (`tests/reference_model.py`).
+Jacobians of the independent reference model (`tests/reference_model.py`). The
+model saves absolute angles and poses, `theta0 + q` and `X0 + J q`; the closed forms
+are in the deviations.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from helpers import canonical_params, canonical_path, home_pose
 
 from rrr3jax.controllers import PD, Gains, JointSetpoint
 from rrr3jax.dynamics.paper import PaperModel
+from rrr3jax.dynamics.task import TaskModel
 from rrr3jax.kinematics import inverse_kinematics, jacobian_q_diagonal, jacobian_x
 from rrr3jax.simulation import InitialState, Simulation, ideal_actuation, simulate
 
@@ -45,6 +48,12 @@ def numpy_jacobian(pose) -> np.ndarray:
     robot = reference_robot()
     jq, jx = reference_model.reciprocal_jacobians(robot, reference_model.assemble(robot, pose))
     return np.linalg.solve(jx, np.diag(jq))
+
+
+def numpy_joint_angles(pose) -> np.ndarray:
+    """`theta0` (3,) [rad] at `pose`, from the reference model's NumPy kinematics."""
+    robot = reference_robot()
+    return reference_model.assemble(robot, pose)[reference_model.THETA]
 
 
 def closed_loop(reading: str, kp, kd, pose0) -> tuple[np.ndarray, np.ndarray]:
@@ -86,16 +95,18 @@ def exact_solution(reading: str, kp, kd, times) -> np.ndarray:
 
 @functools.cache
 def run(reading: str, gains: tuple) -> dict:
-    """The jitted PD step response (one compilation per reading), as NumPy arrays."""
+    """The jitted PD step response (one compilation per reading), as NumPy arrays, with
+    the deviations `q = theta - theta0` and `x = X - X0` and the target `theta0 + STEP`."""
     kp, kd = gains
     pose = home_pose()
     zero = jnp.zeros(3)
+    theta0 = numpy_joint_angles(np.asarray(pose))
     sim = Simulation(
         PaperModel(pose, reading=reading),
         PD(),
         canonical_params(),
         Gains(jnp.asarray(kp), jnp.asarray(kd)),
-        JointSetpoint(jnp.asarray(STEP)),
+        JointSetpoint(jnp.asarray(theta0 + STEP)),
         InitialState(pose, zero),
         ideal_actuation(),
         jnp.asarray(DT),
@@ -104,7 +115,9 @@ def run(reading: str, gains: tuple) -> dict:
         control="continuous",
     )
     trajectory = simulate(sim)
-    return {k: np.asarray(v) for k, v in trajectory._asdict().items() if k != "final_state"}
+    arrays = {k: np.asarray(v) for k, v in trajectory._asdict().items() if k != "final_state"}
+    q, x = arrays["theta"] - theta0, arrays["pose"] - np.asarray(pose)
+    return dict(arrays, q=q, x=x, theta0=theta0, target=np.asarray(sim.reference.theta))
 
 
 GAIN_CASES = {"appendix_c": APPENDIX_C, "underdamped": UNDERDAMPED}
@@ -153,16 +166,22 @@ def test_pd_step_response_matches_the_matrix_exponential(reading, case):
     result = run(reading, _key(GAIN_CASES[case]))
     exact = exact_solution(reading, kp, kd, result["t"])
     for simulated, expected in (
-        (result["theta"], exact[:, :3]),
+        (result["q"], exact[:, :3]),
         (result["theta_rate"], exact[:, 3:]),
     ):
         scale = max(1.0, np.max(np.abs(expected)))
         np.testing.assert_allclose(simulated, expected, rtol=0, atol=TOLERANCE * scale)
+    # Saved absolute: the start is the linearization configuration itself.
+    np.testing.assert_allclose(result["theta"][0], result["theta0"], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(result["pose"][0], np.asarray(home_pose()))
     # The observed pose is the linear map of eq. (19), X - X0 = J q.
     jac = numpy_jacobian(np.asarray(home_pose()))
-    np.testing.assert_allclose(result["pose"], result["theta"] @ jac.T, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(result["x"], result["q"] @ jac.T, rtol=0, atol=1e-12)
     np.testing.assert_allclose(
-        result["tau"], kp * (STEP - result["theta"]) - kd * result["theta_rate"], rtol=0, atol=1e-15
+        result["tau"],
+        kp * (result["target"] - result["theta"]) - kd * result["theta_rate"],
+        rtol=0,
+        atol=1e-15,
     )
     if case == "underdamped":  # the case is what its name says: complex poles in both readings
         a, _ = closed_loop(reading, kp, kd, np.asarray(home_pose()))
@@ -178,8 +197,8 @@ def test_the_two_readings_differ_for_the_appendix_c_values():
     with forcing `J^T m_p g / D_q` in eq. (31) and `J^-1 D^-1 m_p g` in eq. (32). Both are
     far from the 0.005 rad step of the paper.
     """
-    eq31 = run("eq31", _key(APPENDIX_C))["theta"]
-    eq32 = run("eq32_34", _key(APPENDIX_C))["theta"]
+    eq31 = run("eq31", _key(APPENDIX_C))["q"]
+    eq32 = run("eq32_34", _key(APPENDIX_C))["q"]
     difference = np.max(np.abs(eq31[-1] - eq32[-1]))
     assert difference > 0.4 * max(np.max(np.abs(eq31[-1])), np.max(np.abs(eq32[-1])))
     assert difference > 100 * STEP[0]
@@ -197,8 +216,8 @@ def test_eq31_energy_plus_pd_dissipation_is_conserved(case):
     largest energy; the simulator's own work integral agrees with E - E0 to 1e-10."""
     kp, kd = GAIN_CASES[case]
     result = run("eq31", _key(GAIN_CASES[case]))
-    energy, theta, rate, t = result["energy"], result["theta"], result["theta_rate"], result["t"]
-    spring = 0.5 * np.sum(kp * (theta - STEP) ** 2, axis=1)
+    energy, q, rate, t = result["energy"], result["q"], result["theta_rate"], result["t"]
+    spring = 0.5 * np.sum(kp * (q - STEP) ** 2, axis=1)
     dissipation = scipy.integrate.cumulative_simpson(np.sum(kd * rate**2, axis=1), x=t, initial=0)
     total = energy + spring + dissipation
     scale = max(1.0, np.max(np.abs(energy)))
@@ -208,7 +227,8 @@ def test_eq31_energy_plus_pd_dissipation_is_conserved(case):
 
 
 def test_eq31_energy_is_the_documented_closed_form():
-    """`qdot^T D_q qdot / 2 - m_p g . (J q)_xy` at an arbitrary state (1e-14)."""
+    """`qdot^T D_q qdot / 2 - m_p g . (X0 + J q)_xy` at an arbitrary state (1e-14):
+    zero potential at y = 0, as for the full model."""
     params, pose = canonical_params(), home_pose()
     q, qdot = np.array([0.01, -0.02, 0.03]), np.array([0.4, -0.1, 0.2])
     jac = numpy_jacobian(np.asarray(pose))
@@ -223,7 +243,8 @@ def test_eq31_energy_is_the_documented_closed_form():
     np.testing.assert_allclose(state.position, q, rtol=0, atol=1e-14)
     np.testing.assert_allclose(state.velocity, qdot, rtol=0, atol=1e-14)
     mass = float(params.inertia.platform_mass)
-    expected = 0.5 * 0.1 * np.sum(qdot**2) - mass * np.asarray(params.gravity) @ (jac @ q)[:2]
+    height = (np.asarray(pose) + jac @ q)[:2]
+    expected = 0.5 * 0.1 * np.sum(qdot**2) - mass * np.asarray(params.gravity) @ height
     np.testing.assert_allclose(energy, expected, rtol=1e-13)
 
 
@@ -280,3 +301,30 @@ def test_linearization_pose_is_a_leaf():
     jacobians = jax.jit(jax.vmap(lambda p: PaperModel(p).linearization(params)[2]))(poses)
     for pose, jac in zip(np.asarray(poses), np.asarray(jacobians), strict=True):
         np.testing.assert_allclose(jac, numpy_jacobian(pose), atol=1e-12)
+
+
+def test_for_params_computes_the_linearization_once_and_changes_nothing():
+    """`for_params` stores `(theta0, J)` of that robot: the specialized model's
+    linearization, observation and rates equal the model's bit for bit, and it is
+    still a `PaperModel` (the full models return themselves)."""
+    params, pose = canonical_params(), home_pose()
+    model = PaperModel(pose, reading="eq32_34")
+    state = model.initial_state(params, pose + jnp.array([0.01, -0.02, 0.05]), jnp.ones(3))
+    tau = jnp.array([0.3, -0.2, 0.5])
+
+    @jax.jit
+    def both(model, params):
+        fixed = model.for_params(params)
+        return [
+            (m.linearization(params), m.observe(params, state), m.vector_field(params, state, tau))
+            for m in (model, fixed)
+        ]
+
+    plain, fixed = both(model, params)
+    leaves = jax.tree_util.tree_leaves
+    for a, b in zip(leaves(plain), leaves(fixed), strict=True):
+        np.testing.assert_array_equal(a, b)
+    specialized = model.for_params(params)
+    assert isinstance(specialized, PaperModel) and specialized.reading == "eq32_34"
+    assert specialized.for_params(params) is specialized
+    assert TaskModel().for_params(params) == TaskModel()

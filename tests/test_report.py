@@ -5,6 +5,7 @@ summary.md written (one trajectory or a batch), and bad input gives exit code 2.
 import copy
 import functools
 import json
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -158,10 +159,11 @@ def test_pose_target_and_circle_are_the_controllers(tmp_path):
 
 
 def test_simulated_paper_model_result_end_to_end(tmp_path, capsys):
-    """A 0.05 s run of the paper model (deviations q from X0) under PD, saved by the CLI."""
+    """A 0.05 s run of the paper model under PD stepping joint 1 by 0.005 rad, saved by
+    the CLI: absolute angles and poses, as for the full model."""
     data = _config(
         model=dict(kind="paper", reading="eq31", linearization_pose=HOME.tolist()),
-        controller=dict(kind="pd", kp=[0.01] * 3, kd=[0.1] * 3, target_joints=[0.005, 0, 0]),
+        controller=dict(kind="pd", kp=[0.01] * 3, kd=[0.1] * 3, joint_step=[0.005, 0, 0]),
         simulation=dict(duration=0.05, dt=0.001, integrator="rk4", save_every=1),
     )
     config = config_from_dict(data)
@@ -170,11 +172,15 @@ def test_simulated_paper_model_result_end_to_end(tmp_path, capsys):
     )
     path = _save(tmp_path / "paper.npz", arrays, data)
     result = load_result(path)
-    np.testing.assert_allclose(result.pose_offset, HOME, atol=0)
+    home_theta = np.asarray(inverse_kinematics(config.params.geometry, jnp.asarray(HOME)).theta)
+    np.testing.assert_allclose(result.arrays["pose"][0], HOME, atol=1e-15)
+    np.testing.assert_allclose(result.arrays["theta"][0], home_theta, atol=1e-15)
     n = summary_numbers(result)
-    # deviations against deviations: the target is 0.005 rad from the start q = 0
+    # the target is 0.005 rad from the start
     np.testing.assert_allclose(
-        n["response"]["joint_error"], [0.005, 0, 0] - arrays["theta"][-1], atol=1e-15
+        n["response"]["joint_error"],
+        arrays["theta"][0] + [0.005, 0, 0] - arrays["theta"][-1],
+        atol=1e-15,
     )
     drift = np.max(np.abs(arrays["energy"] - arrays["energy"][0] - arrays["work"]))
     out = tmp_path / "report"
@@ -245,3 +251,33 @@ def test_bad_input_gives_one_line_and_exit_2(tmp_path, capsys):
     np.save(tmp_path / "array.npy", np.zeros(3))
     _error(capsys, ["report", str(tmp_path / "array.npy"), "--out", out], "not")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_format_1_paper_model_result_loads_as_absolute_angles(tmp_path):
+    """`tests/data/paper-v1.npz`, written by the format-1 CLI (the paper model linearized
+    at (0.76, 0.44, 0.02) but started at home, PD to target_joints = (0.005, 0, -0.003)
+    read as deviations), loads as the same run simulated now with the absolute target
+    `theta0 + (0.005, 0, -0.003)`: angles, poses and energy to 1e-12, the metadata's
+    target made absolute, and `rrr3jax report` reads it."""
+    path = Path(__file__).parent / "data" / "paper-v1.npz"
+    assert json.loads(str(np.load(path)["metadata"]))["format_version"] == 1
+    result = load_result(path)
+    assert result.metadata["format_version"] == 2
+    pose0 = [0.76, 0.44, 0.02]
+    geometry = result.config.params.geometry
+    theta0 = np.asarray(inverse_kinematics(geometry, jnp.asarray(pose0)).theta)
+    target = theta0 + [0.005, 0.0, -0.003]
+    np.testing.assert_allclose(result.config.controller.target_joints, target, atol=1e-15)
+    data = _config(
+        model=dict(kind="paper", reading="eq31", linearization_pose=pose0),
+        controller=dict(
+            kind="pd", kp=[2.0, 3.0, 4.0], kd=[0.2, 0.3, 0.4], target_joints=target.tolist()
+        ),
+        simulation=dict(duration=0.05, dt=0.001, integrator="rk4", save_every=5),
+    )
+    now = trajectory_arrays(simulate(Simulation.from_config(config_from_dict(data), jnp.float64)))
+    for name in ("theta", "pose", "energy", "tau", "theta_rate", "work"):
+        np.testing.assert_allclose(result.arrays[name], now[name], rtol=0, atol=1e-12)
+    assert np.max(np.abs(result.arrays["theta"][0] - theta0)) > 0.01  # not started at X0
+    out = tmp_path / "report"
+    assert main(["report", str(path), "--out", str(out)]) == 0

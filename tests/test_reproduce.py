@@ -75,7 +75,7 @@ def lqr_simulation():
     """test_tune's LQR simulation: the paper model without gravity, PD, per-joint gains."""
     return test_tune.simulation_of(
         {"kind": "paper"},
-        dict(kind="pd", target_joints=[STEP] * 3, kp=[50.0, 80.0, 400.0], kd=[2.0, 3.0, 10.0]),
+        dict(kind="pd", joint_step=STEP, kp=[50.0, 80.0, 400.0], kd=[2.0, 3.0, 10.0]),
         duration=test_tune.LQR_DURATION,
         save_every=1,
         gravity=[0.0, 0.0],

@@ -19,7 +19,7 @@ import reference_model
 from helpers import canonical_data, canonical_params, canonical_path, home_pose
 from jax import monitoring
 
-from rrr3jax.controllers import PD, Gains, JointSetpoint, NoTorque
+from rrr3jax.controllers import PD, Gains, JointSetpoint, JointStep, NoTorque
 from rrr3jax.dynamics.base import OK, TYPE_I_SINGULAR
 from rrr3jax.dynamics.paper import PaperModel
 from rrr3jax.dynamics.task import TaskModel
@@ -32,11 +32,23 @@ from rrr3jax.simulation import (
     rollout,
     simulate,
     simulate_batch,
+    with_values,
 )
 
 DT = 1e-3  # [s]
 SHORT = 20  # steps of the short runs
 BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
+
+
+@functools.cache
+def reference_robot():
+    return reference_model.ReferenceRobot.from_toml(canonical_path())
+
+
+def home_theta() -> np.ndarray:
+    """canonical-1's actuated angles (3,) at home [rad], from the reference model."""
+    robot = reference_robot()
+    return reference_model.assemble(robot, np.asarray(home_pose()))[reference_model.THETA]
 
 
 def paper_sim(
@@ -50,7 +62,7 @@ def paper_sim(
         PD(),
         canonical_params(),
         Gains(jnp.asarray(np.asarray(kp, float)), jnp.asarray(np.asarray(kd, float))),
-        JointSetpoint(jnp.asarray(np.array([0.005, -0.004, 0.003]))),
+        JointSetpoint(jnp.asarray(home_theta() + np.array([0.005, -0.004, 0.003]))),
         InitialState(
             pose + jnp.asarray(np.asarray(pose_offset, float)),
             jnp.asarray(np.array([0.01, 0.0, -0.02])),
@@ -176,8 +188,11 @@ def test_jitted_simulate_equals_eager_rollout():
         if name != "final_state":
             expected = jitted[name][: steps + 1]
             np.testing.assert_allclose(value, expected, rtol=1e-12, atol=1e-12, err_msg=name)
-    final = eager["final_state"]
-    np.testing.assert_allclose(final.position, jitted["theta"][steps], rtol=1e-12, atol=1e-12)
+    final = eager["final_state"]  # deviations q from theta0, saved as theta0 + q
+    theta0 = home_theta()
+    np.testing.assert_allclose(
+        final.position, jitted["theta"][steps] - theta0, rtol=1e-12, atol=1e-12
+    )
     np.testing.assert_allclose(final.velocity, jitted["theta_rate"][steps], rtol=1e-12, atol=1e-12)
     assert np.max(np.abs(eager["theta"][-1] - eager["theta"][0])) > 1e-5  # it moved
 
@@ -342,31 +357,68 @@ def test_constrained_model_energy_balance_under_pd():
 # --- Simulations built from configs ------------------------------------------------------------
 
 
-def test_paper_model_pose_set_points_are_deviations():
-    """The paper model observes `X - X0` and `q`, so a config's `target_pose` (and the
-    default hold of the initial pose) become deviations from the linearization pose, with
-    the joint target `q = J^-1 (X - X0)` (eq. 19; J from the reference model, 1e-12)."""
+def test_paper_model_set_points_are_absolute():
+    """A config's `target_pose` (and the default hold of the initial pose) is the same
+    absolute pose for the paper model as for the full model; its joint target is the
+    paper model's own map of it, `theta0 + J^-1 (X - X0)` (eq. 19; theta0 and J from the
+    reference model, 1e-12)."""
     data = pd_config(target_pose=[0.76, 0.44, 0.01])
     data["model"] = dict(kind="paper")
     sim = Simulation.from_config(config_from_dict(data))
     x0 = np.asarray(home_pose())
-    robot = reference_model.ReferenceRobot.from_toml(canonical_path())
+    robot = reference_robot()
     jq, jx = reference_model.reciprocal_jacobians(robot, reference_model.assemble(robot, x0))
     deviation = np.array([0.76, 0.44, 0.01]) - x0
-    np.testing.assert_allclose(sim.reference.pose_target, deviation, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(sim.reference.pose_target, [0.76, 0.44, 0.01], rtol=0, atol=0)
     np.testing.assert_allclose(
-        sim.reference.theta, np.linalg.solve(np.diag(jq), jx @ deviation), rtol=0, atol=1e-12
+        sim.reference.theta,
+        home_theta() + np.linalg.solve(np.diag(jq), jx @ deviation),
+        rtol=0,
+        atol=1e-12,
     )
     del data["controller"]["target_pose"]
     held = Simulation.from_config(config_from_dict(data)).reference
-    np.testing.assert_allclose(held.pose_target, 0.0, atol=1e-15)
-    np.testing.assert_allclose(held.theta, 0.0, atol=1e-15)
+    np.testing.assert_allclose(held.pose_target, x0, atol=0)
+    np.testing.assert_allclose(held.theta, home_theta(), atol=1e-12)
 
 
-def test_paper_model_rejects_a_trajectory():
-    data = pd_config(trajectory=dict(kind="circle", center=[0.75, 0.43], radius=0.02, period=1.0))
+def test_joint_step_is_the_same_step_for_the_paper_and_the_full_model():
+    """`controller.joint_step` aims both models at the initial joint angles plus the step
+    (theta0 from the reference model, 1e-12), and a swept initial pose moves the target
+    with it (`with_values` refreshes `JointStep.theta`)."""
+    data = pd_config(joint_step=[0.005, -0.004, 0.003])
+    targets = []
+    for model in (dict(kind="paper"), dict(kind="full", formulation="task")):
+        data["model"] = model
+        sim = Simulation.from_config(config_from_dict(data))
+        assert isinstance(sim.reference, JointStep)
+        targets.append(np.asarray(sim.reference.theta))
+    for target in targets:
+        np.testing.assert_allclose(
+            target, home_theta() + [0.005, -0.004, 0.003], rtol=0, atol=1e-12
+        )
+    moved_pose = np.asarray(home_pose()) + [0.02, -0.01, 0.03]
+    moved = with_values(sim, {"initial.pose": moved_pose}).reference.theta
+    robot = reference_robot()
+    moved_theta = reference_model.assemble(robot, moved_pose)[reference_model.THETA]
+    np.testing.assert_allclose(moved, moved_theta + [0.005, -0.004, 0.003], rtol=0, atol=1e-12)
+
+
+def test_paper_model_tracks_a_trajectory():
+    """The paper model takes a circle trajectory: its PD torque at t = 0, from rest, is
+    `Kp (theta_d - theta0) + Kd thetadot_d` with the exact inverse kinematics of the
+    circle's start and its rates, against the absolute start angles (reference model,
+    1e-12)."""
+    circle = dict(kind="circle", center=[0.75, 0.43], radius=0.02, period=1.0)
+    data = pd_config(trajectory=circle)
     data["model"] = dict(kind="paper")
-    with pytest.raises(
-        ValueError, match="controller.trajectory: the paper model tracks set points"
-    ):
-        Simulation.from_config(config_from_dict(data))
+    data["simulation"] = dict(duration=0.005, dt=0.001)
+    trajectory = as_numpy(simulate(Simulation.from_config(config_from_dict(data))))
+    robot, theta = reference_robot(), reference_model.THETA
+    start = reference_model.assemble(robot, [0.77, 0.43, 0.0])
+    rate = reference_model.velocities(robot, start, [0.0, 0.02 * 2 * np.pi, 0.0])[theta]
+    np.testing.assert_allclose(trajectory["theta"][0], home_theta(), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        trajectory["tau"][0], 2.0 * (start[theta] - home_theta()) + 0.2 * rate, rtol=0, atol=1e-12
+    )
+    assert np.all(trajectory["status"] == OK)

@@ -13,7 +13,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import canonical_data
+import reference_model
+from helpers import canonical_data, canonical_path
 
 from rrr3jax.controllers import JointSetpoint
 from rrr3jax.robots.config import config_from_dict
@@ -30,7 +31,11 @@ from rrr3jax.simulation import (
     with_values,
 )
 
-TARGET = [0.005, -0.004, 0.003]  # [rad], deviations for the paper model
+HOME_THETA = reference_model.assemble(
+    reference_model.ReferenceRobot.from_toml(canonical_path()), canonical_data()["initial"]["pose"]
+)[reference_model.THETA]
+"""canonical-1's actuated angles at home [rad] (the independent reference model)."""
+TARGET = (HOME_THETA + [0.005, -0.004, 0.003]).tolist()  # [rad]
 
 
 def config_data(kind="paper", **controller) -> dict:
@@ -141,7 +146,7 @@ def test_a_batch_is_each_of_its_elements_simulated_alone():
     over `batch_axes` all give each element's own `simulate`, to rounding."""
     sim = paper_sim()
     kp = np.array([[2.0, 3.0, 4.0], [1.0, 1.0, 1.0], [5.0, 0.5, 2.0]])
-    target = np.array([TARGET, [0.0, 0.0, 0.0], [-0.01, 0.01, 0.0]])
+    target = HOME_THETA + np.array([[0.005, -0.004, 0.003], [0.0, 0.0, 0.0], [-0.01, 0.01, 0.0]])
     batch = {"gains.kp": kp, "reference.theta": target}
     alone = [simulate(with_values(sim, {n: v[i] for n, v in batch.items()})) for i in range(3)]
     expected = np.stack([a.theta for a in alone])

@@ -15,6 +15,7 @@ import copy
 import dataclasses
 import json
 import os
+import shutil
 
 import helpers
 import jax
@@ -75,7 +76,8 @@ def grid_result(sim):
 
 
 def expected(proximal=0.4, rotor=(0.1, 0.1, 0.1), kp=(50.0,) * 3, kd=(1.0,) * 3) -> dict:
-    """The NumPy recursion of one element: metrics and the decimated joint angles."""
+    """The NumPy recursion of one element in the paper model's deviations q: metrics and
+    the decimated joint angles, saved absolute (`theta0 + q`)."""
     geometry = helpers.canonical_params().geometry._replace(proximal_length=jnp.full(3, proximal))
     pose0 = helpers.home_pose()
     theta0 = kinematics.inverse_kinematics(geometry, pose0).theta
@@ -98,7 +100,7 @@ def expected(proximal=0.4, rotor=(0.1, 0.1, 0.1), kp=(50.0,) * 3, kd=(1.0,) * 3)
         peak_torque=np.abs(taus).max(),
         steady_state_error=np.abs(target - qs[-1]).max(),
         overshoot=100 * max(0.0, (qs / target).max() - 1),
-        theta=qs[::KEEP_EVERY],
+        theta=np.asarray(theta0) + qs[::KEEP_EVERY],
     )
 
 
@@ -319,6 +321,22 @@ def test_a_changed_batch_or_simulation_is_not_resumed(sim, finished_folder, chan
     assert e.value.reason == "different_sweep" and "\n" not in str(e.value)
     assert e.value.found != e.value.wanted and len(e.value.wanted) == 64
     assert {p: p.read_bytes() for p in finished_folder.rglob("*") if p.is_file()} == before
+
+
+def test_a_format_1_paper_model_sweep_is_not_resumed(sim, finished_folder, tmp_path):
+    """Format 1 stored the paper model's targets and angles as deviations: its folder is
+    refused, not mixed with absolute chunks (nothing in it changes); a new folder records
+    format 2 and the model."""
+    folder = tmp_path / "old"
+    shutil.copytree(finished_folder, folder)
+    manifest = json.loads((folder / "sweep.json").read_text())
+    assert manifest["format_version"] == 2 and manifest["model"] == "PaperModel"
+    (folder / "sweep.json").write_text(json.dumps(dict(manifest, format_version=1)))
+    before = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    with pytest.raises(FolderError, match=r"paper-model sweep of format version 1") as e:
+        run_stored(sim, grid(GRID), folder, OPTIONS, resume=True)
+    assert e.value.reason == "old_format" and (e.value.found, e.value.wanted) == (1, 2)
+    assert {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()} == before
 
 
 def test_other_keep_options_are_another_sweep(sim, finished_folder):

@@ -102,9 +102,7 @@ def test_gain_gradient_matches_finite_differences():
     # joint 1 underdamped (overshoots); joint 2's torque starts above the soft limit
     sim = simulation_of(
         {"kind": "paper"},
-        dict(
-            kind="pd_gravity", target_joints=[STEP] * 3, kp=[20.0, 30.0, 10.0], kd=[0.3, 3.0, 2.0]
-        ),
+        dict(kind="pd_gravity", joint_step=STEP, kp=[20.0, 30.0, 10.0], kd=[0.3, 3.0, 2.0]),
         duration=0.5,
         save_every=5,
         integrator="euler",  # the scan is differentiated the same way; compiles faster
@@ -144,7 +142,7 @@ def test_gain_gradient_matches_finite_differences():
 def test_open_loop_torque_gradient_matches_finite_differences():
     base = simulation_of(
         {"kind": "paper"},
-        dict(kind="pd", target_joints=[STEP] * 3),
+        dict(kind="pd", joint_step=STEP),
         duration=0.3,
         save_every=5,
         integrator="euler",
@@ -207,7 +205,7 @@ def independent_optimum() -> scipy.optimize.OptimizeResult:
 def lbfgs_result():
     sim = simulation_of(
         {"kind": "paper"},
-        dict(kind="pd", target_joints=[STEP] * 3, kp=[50.0, 80.0, 400.0], kd=[2.0, 3.0, 10.0]),
+        dict(kind="pd", joint_step=STEP, kp=[50.0, 80.0, 400.0], kd=[2.0, 3.0, 10.0]),
         duration=LQR_DURATION,
         save_every=1,
         gravity=[0.0, 0.0],
@@ -256,7 +254,7 @@ def test_tuning_again_reuses_the_compiled_step(lbfgs_result):
 
     sim = simulation_of(
         {"kind": "paper"},
-        dict(kind="pd", target_joints=[STEP] * 3, kp=[150.0, 250.0, 190.0], kd=[5.0, 7.0, 6.0]),
+        dict(kind="pd", joint_step=STEP, kp=[150.0, 250.0, 190.0], kd=[5.0, 7.0, 6.0]),
         duration=LQR_DURATION,
         save_every=1,
         gravity=[0.0, 0.0],
@@ -287,7 +285,7 @@ def test_each_tune_call_counts_its_own_evaluations():
     tune_module = importlib.import_module("rrr3jax.tuning._tune")
     sim = simulation_of(
         {"kind": "paper"},
-        dict(kind="pd", target_joints=[STEP] * 3, kp=[50.0, 80.0, 400.0], kd=[2.0, 3.0, 10.0]),
+        dict(kind="pd", joint_step=STEP, kp=[50.0, 80.0, 400.0], kd=[2.0, 3.0, 10.0]),
         duration=0.1,
         save_every=1,
         integrator="euler",

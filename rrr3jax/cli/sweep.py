@@ -31,6 +31,9 @@ _FOLDER_MESSAGES = {  # for each `rrr3jax.sweeps.store.FolderError.reason`
     "chunk_size": "--chunk-size {wanted} differs from the resumed sweep's {found}; "
     "drop --chunk-size",
     "not_empty": "{folder} exists and is not empty; pass --force to write into it",
+    "old_format": "{folder} holds a paper-model sweep of format version {found}, whose joint "
+    "targets were deviations; it cannot be resumed: use another --out (or --force to start "
+    "it anew there)",
 }
 
 

@@ -10,5 +10,6 @@ from rrr3jax.controllers.open_loop import OpenLoop as OpenLoop
 from rrr3jax.controllers.open_loop import read_torque_csv as read_torque_csv
 from rrr3jax.controllers.references import CircleTrajectory as CircleTrajectory
 from rrr3jax.controllers.references import JointSetpoint as JointSetpoint
+from rrr3jax.controllers.references import JointStep as JointStep
 from rrr3jax.controllers.references import Motion as Motion
 from rrr3jax.controllers.references import PoseSetpoint as PoseSetpoint

@@ -46,7 +46,7 @@ class Controller(Protocol):
         Args:
           gains: the feedback gains (leaves, so they can be tuned).
           params: the robot the controller believes in.
-          observation: the measured state (deviations for the paper model).
+          observation: the measured state (absolute angles and pose, for every model).
           reference: what to track.
           t: () time [s].
 

@@ -49,35 +49,65 @@ def joint_motion(params: RobotParams, pose_at, theta_start: Array, t: Array) -> 
     return path_motion(theta_at, t)
 
 
+def _at_rest(value: Array) -> Motion:
+    zero = jnp.zeros_like(value)
+    return Motion(value, zero, zero)
+
+
+def _no_pose() -> Motion:
+    raise ValueError(
+        "a joint set point has no pose reference: give target_pose or a trajectory "
+        "for task-space control"
+    )
+
+
 class JointSetpoint(NamedTuple):
     """A constant joint-angle target.
 
     Attributes:
-      theta: (3,) target joint angles [rad] (deviations for the paper model).
+      theta: (3,) target joint angles [rad] (absolute, for every model).
     """
 
     theta: Array
 
     def joints(self, params: RobotParams, t: Array) -> Motion:
         """The target at rest: `Motion(theta, 0, 0)` (`params` and `t` unused)."""
-        zero = jnp.zeros_like(self.theta)
-        return Motion(self.theta, zero, zero)
+        return _at_rest(self.theta)
 
     def pose(self, params: RobotParams, t: Array) -> Motion:
         """Raises `ValueError`: a joint set point has no pose (task-space control needs one)."""
-        raise ValueError(
-            "a joint set point has no pose reference: give target_pose or a trajectory "
-            "for task-space control"
-        )
+        return _no_pose()
+
+
+class JointStep(NamedTuple):
+    """A step of the joint angles from where the robot starts (the paper's experiment).
+
+    Attributes:
+      step: (3,) the step [rad].
+      theta: (3,) the target, the initial joint angles plus `step` [rad] (see
+        `Simulation.from_config`; `refresh_reference` recomputes it when the initial
+        pose or the geometry changes).
+    """
+
+    step: Array
+    theta: Array
+
+    def joints(self, params: RobotParams, t: Array) -> Motion:
+        """The target at rest: `Motion(theta, 0, 0)` (`params` and `t` unused)."""
+        return _at_rest(self.theta)
+
+    def pose(self, params: RobotParams, t: Array) -> Motion:
+        """Raises `ValueError`: a joint step has no pose (task-space control needs one)."""
+        return _no_pose()
 
 
 class PoseSetpoint(NamedTuple):
     """A constant pose target and the matching joint angles (for joint-space control).
 
     Attributes:
-      pose_target: (3,) target pose (x [m], y [m], phi [rad]) (deviations from the
-        linearization pose for the paper model).
-      theta: (3,) the joint angles at that pose [rad] (see `Simulation.from_config`).
+      pose_target: (3,) target pose (x [m], y [m], phi [rad]).
+      theta: (3,) the model's joint angles at that pose [rad] (see
+        `Simulation.from_config`).
     """
 
     pose_target: Array
@@ -85,13 +115,11 @@ class PoseSetpoint(NamedTuple):
 
     def joints(self, params: RobotParams, t: Array) -> Motion:
         """The joint angles at rest: `Motion(theta, 0, 0)` (`params` and `t` unused)."""
-        zero = jnp.zeros_like(self.theta)
-        return Motion(self.theta, zero, zero)
+        return _at_rest(self.theta)
 
     def pose(self, params: RobotParams, t: Array) -> Motion:
         """The pose at rest: `Motion(pose_target, 0, 0)` (`params` and `t` unused)."""
-        zero = jnp.zeros_like(self.pose_target)
-        return Motion(self.pose_target, zero, zero)
+        return _at_rest(self.pose_target)
 
 
 class CircleTrajectory(NamedTuple):
@@ -132,4 +160,4 @@ class CircleTrajectory(NamedTuple):
         )
 
 
-Reference = JointSetpoint | PoseSetpoint | CircleTrajectory
+Reference = JointSetpoint | JointStep | PoseSetpoint | CircleTrajectory

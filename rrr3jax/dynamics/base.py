@@ -40,9 +40,9 @@ class Observation(NamedTuple):
     """What sensors and controllers see of one robot.
 
     Attributes:
-      theta: (3,) actuated angles [rad] (absolute; deviations for the paper model).
+      theta: (3,) actuated angles [rad] (absolute, for every model).
       theta_rate: (3,) actuated joint rates [rad/s].
-      pose: (3,) platform pose (x [m], y [m], phi [rad]) (deviations for the paper model).
+      pose: (3,) platform pose (x [m], y [m], phi [rad]) (absolute, for every model).
       pose_rate: (3,) platform twist `(xdot [m/s], ydot [m/s], phidot [rad/s])`.
     """
 
@@ -79,8 +79,16 @@ class Model(abc.ABC):
 
     The state is a `Phase` in the model's own coordinates (the pose for
     `TaskModel`, `(theta, psi, X)` for `ConstrainedModel`, joint deviations for
-    `PaperModel`); `observe` turns it into joint and platform coordinates.
+    `PaperModel`); `observe` turns it into absolute joint and platform coordinates, the
+    same quantities for every model.
     """
+
+    def for_params(self, params: RobotParams) -> Model:
+        """This model specialized to one robot, `params`: what depends on the robot alone
+        is computed here, once, and not again at every step. A rollout calls it before
+        its loop and then passes the same `params`. The default is the model itself.
+        """
+        return self
 
     @abc.abstractmethod
     def initial_state(self, params: RobotParams, pose: Array, pose_rate: Array) -> Phase:

@@ -2,8 +2,11 @@
 
 State `Phase(q, qdot)` with `q` the deviation of the actuated angles from a
 linearization configuration `(theta0, X0)`, where both Jacobians are held
-constant (eq. 19 "Jx, Jq constant"). The pose deviation is `X = J q`,
-`J = Jx^-1 Jq` (eqs. 19-21). Readings chosen, and why:
+constant (eq. 19 "Jx, Jq constant"). The pose deviation is `J q`,
+`J = Jx^-1 Jq` (eqs. 19-21). The deviations stay inside the model: what it
+observes, and so what a controller sees and a rollout saves, is absolute, as
+for every model: joint angles `theta0 + q` and the pose `X0 + J q`. Readings
+chosen, and why:
 
 - `Jx^-1` of the 3x6 `Jx`: its columns theta_x, theta_y and z are identically
   zero for the planar robot, so the Moore-Penrose pseudo-inverse is the
@@ -78,6 +81,12 @@ class PaperModel(Model):
         jq = jacobian_q_diagonal(geometry, pose, theta)
         return theta, pose, solve3(jacobian_x(geometry, pose, theta), jnp.diag(jq))
 
+    def for_params(self, params: RobotParams) -> PaperModel:
+        """This model with its linearization computed once, for `params` (see
+        `Model.for_params`): inverse kinematics and both Jacobians leave the step."""
+        theta0, _, jac = self.linearization(params)
+        return _Linearized(self.linearization_pose, self.reading, theta0, jac)
+
     def _gravity_wrench(self, params: RobotParams) -> Array:
         return jnp.concatenate([params.inertia.platform_mass * params.gravity, jnp.zeros(1)])
 
@@ -107,21 +116,23 @@ class PaperModel(Model):
         return Phase(state.velocity, accel)
 
     def observe(self, params: RobotParams, state: Phase) -> Observation:
-        """Deviations `(q, qdot, J q, J qdot)` from the linearization configuration (eqs. 19-20)."""
-        _, _, jac = self.linearization(params)
+        """`(theta0 + q, qdot, X0 + J q, J qdot)`: absolute angles and pose of the
+        deviations (eqs. 19-20)."""
+        theta0, pose0, jac = self.linearization(params)
         q, qdot = state
-        return Observation(q, qdot, jac @ q, jac @ qdot)
+        return Observation(theta0 + q, qdot, pose0 + jac @ q, jac @ qdot)
 
     def energy(self, params: RobotParams, state: Phase) -> Array:
-        """`qdot^T D_q qdot / 2 - m_p gravity . (J q)_xy` (eq. 27), relative to `X0`.
+        """`qdot^T D_q qdot / 2 - m_p gravity . (X0 + J q)_xy` (eq. 27) [J], zero
+        potential at y = 0 as for every model.
 
         NaN for `eq32_34`: its input map `J^-1 D^-1 J D_q^-1` is not symmetric, so
         no energy function balances its work.
         """
-        _, _, jac = self.linearization(params)
+        _, pose0, jac = self.linearization(params)
         q, qdot = state
         kinetic = 0.5 * jnp.sum(params.inertia.rotor * qdot**2)
-        energy = kinetic - jnp.dot(self._gravity_wrench(params), jac @ q)
+        energy = kinetic - jnp.dot(self._gravity_wrench(params), pose0 + jac @ q)
         return energy if self.reading == "eq31" else jnp.full_like(energy, jnp.nan)
 
     def status(self, params: RobotParams, state: Phase) -> Array:
@@ -135,8 +146,7 @@ class PaperModel(Model):
 
         Its `closure` is how far that configuration is from closing the real chains [m].
         """
-        theta0, pose0, jac = self.linearization(params)
-        theta, pose = theta0 + state.position, pose0 + jac @ state.position
+        theta, _, pose, _ = self.observe(params, state)
         geometry = params.geometry
         return Diagnostics(
             type_i_margin=jnp.min(type_i_margins(geometry, pose, theta)),
@@ -179,3 +189,21 @@ class PaperModel(Model):
         """Torques (3,) [N m] for a pose acceleration `Xddot = J qddot` (3,) [m/s^2, rad/s^2]."""
         _, _, jac = self.linearization(params)
         return self.inverse_dynamics(params, observation, solve3(jac, pose_acceleration))
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class _Linearized(PaperModel):
+    """A `PaperModel` whose linearization `(theta0, J)` was computed for one robot
+    (`PaperModel.for_params`); it must be called with that robot's `params`."""
+
+    theta0: Array | None = None
+    jacobian: Array | None = None
+
+    def linearization(self, params: RobotParams) -> tuple[Array, Array, Array]:
+        """The stored `(theta0, X0, J)` (`params` unused)."""
+        return self.theta0, self.linearization_pose, self.jacobian
+
+    def for_params(self, params: RobotParams) -> PaperModel:
+        """Itself: its linearization is already computed."""
+        return self

@@ -282,10 +282,7 @@ def simulate_segment(
         twist = pose_rate(params.geometry, pose, theta0, rate0)
     segment = segment_simulation(sim, params, pose, twist, times, torques, start_time, dt, options)
     trajectory = rollout(segment)
-    theta = trajectory.theta
-    if is_paper(model):
-        theta = theta + theta_lin
-    return theta, trajectory.theta_rate
+    return trajectory.theta, trajectory.theta_rate
 
 
 class Weights(NamedTuple):

@@ -135,7 +135,7 @@ def regressor(
     Args:
       model: the dynamics model (its `inverse_dynamics` is differentiated).
       params: geometry and gravity; the inertia is not used.
-      observation: the state (for the paper model, deviations from its linearization).
+      observation: the state, as the model's `observe` gives it.
       joint_acceleration: (3,) `thetaddot` [rad/s^2].
     """
 

@@ -1,7 +1,7 @@
 """Identification layer: from validated measurements to the states a model sees.
 
 Poses by forward kinematics, rates and accelerations by differentiation,
-observations in the model's coordinates.
+observations as the model's `observe` gives them (absolute angles and poses).
 """
 
 from __future__ import annotations
@@ -40,7 +40,6 @@ class Samples(NamedTuple):
       tau: (N, 3) measured torques [N m] (zeros where not measured).
       pose, pose_rate: (N, 3) platform pose and twist (forward kinematics for the
         full model; the paper model's linear map `X0 + J q` for the paper model).
-      observation: the model's `Observation` of each sample (batched, N leading).
       rate_measured: () bool, whether `theta_rate` was measured.
       measured_theta, measured_rate: (N, 3) the angles and rates as measured (not
         smoothed; rates differentiated where not measured), for the output error.
@@ -56,11 +55,16 @@ class Samples(NamedTuple):
     tau: Array
     pose: Array
     pose_rate: Array
-    observation: Observation
     rate_measured: Array
     measured_theta: Array
     measured_rate: Array
     weight: Array
+
+    @property
+    def observation(self) -> Observation:
+        """The `Observation` of each sample (batched, N leading), as a model's `observe`
+        gives it."""
+        return Observation(self.theta, self.theta_rate, self.pose, self.pose_rate)
 
 
 @jax.jit
@@ -152,8 +156,8 @@ def prepare(
     """`Samples` of validated `data` for `model`.
 
     Args:
-      model: the dynamics model; for the paper model the joint angles become
-        deviations from its linearization configuration.
+      model: the dynamics model; for the paper model the poses are those of its linear
+        map of the joint angles.
       params: the robot (geometry and working modes).
       data: validated measurements.
       guess: (3,) pose near the first sample (the config's initial pose).
@@ -190,16 +194,13 @@ def prepare(
     measured_rate = rate if data.theta_rate is None else data.theta_rate
     theta, rate, accel = (jnp.asarray(v, dtype) for v in (theta, rate, accel))
     tau = jnp.zeros_like(theta) if data.tau is None else jnp.asarray(data.tau, dtype)
-    if is_paper(model):
+    if is_paper(model):  # the pose of its linear map
         theta0, pose0, jac = model.linearization(params)
-        deviation = unwrap_near(theta - theta0, jnp.zeros(3, dtype))
-        pose = pose0 + deviation @ jac.T
+        pose = pose0 + unwrap_near(theta - theta0, jnp.zeros(3, dtype)) @ jac.T
         twist = rate @ jac.T
-        observation = Observation(deviation, rate, deviation @ jac.T, twist)
     else:
         pose = jnp.asarray(poses_from_joints(params.geometry, theta, guess), dtype)
         twist = jax.vmap(pose_rate, in_axes=(None, 0, 0, 0))(params.geometry, pose, theta, rate)
-        observation = Observation(theta, rate, pose, twist)
     return Samples(
         t=jnp.asarray(data.t, dtype),
         theta=theta,
@@ -208,7 +209,6 @@ def prepare(
         tau=tau,
         pose=pose,
         pose_rate=twist,
-        observation=observation,
         rate_measured=jnp.asarray(data.theta_rate is not None),
         measured_theta=jnp.asarray(data.theta, dtype),
         measured_rate=jnp.asarray(measured_rate, dtype),

@@ -1,7 +1,14 @@
-"""IO layer: writing and reading simulation results (npz and CSV), never half-written."""
+"""IO layer: writing and reading simulation results (npz and CSV), never half-written.
+
+Format version 2 saves absolute joint angles and poses for every model. Version 1
+saved the paper model's `theta` and `pose` as deviations from its linearization
+configuration, its energy relative to it, and read its `controller.target_joints`
+as deviations; `load_npz` converts such a file to version 2 as it reads it.
+"""
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import os
@@ -9,12 +16,15 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 
+from rrr3jax.kinematics.ik import inverse_kinematics
+from rrr3jax.robots.config import Config, ConfigError, config_from_dict
 from rrr3jax.simulation import Trajectory
 
 FORMAT = "rrr3jax-trajectory"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 COLUMNS = {
     "theta": ("theta1", "theta2", "theta3"),
     "theta_rate": ("thetadot1", "thetadot2", "thetadot3"),
@@ -113,7 +123,61 @@ def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     missing = [n for n in Trajectory._fields if n != "final_state" and n not in data.files]
     if missing:
         raise ValueError(f"{path}: missing fields {', '.join(missing)}")
-    return {name: data[name] for name in data.files if name != "metadata"}, meta
+    arrays = {name: data[name] for name in data.files if name != "metadata"}
+    version = meta.get("format_version", 1)
+    if not isinstance(version, int) or version > FORMAT_VERSION:
+        raise ValueError(
+            f"{path}: format version {version!r}; this rrr3jax reads versions 1 to "
+            f"{FORMAT_VERSION}: upgrade rrr3jax"
+        )
+    if version == 1:
+        arrays, meta = _from_version_1(arrays, meta, path)
+    return arrays, meta
+
+
+def config_of(metadata: dict, path: str | Path) -> Config:
+    """The `Config` a result's metadata holds (an open-loop controller becomes `"none"`:
+    its torque file need not exist any more, the torques are saved).
+
+    Raises:
+      ValueError: naming `path`, where the metadata has no config or an invalid one.
+    """
+    data = metadata.get("config")
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: no robot config in the metadata; make it with rrr3jax simulate")
+    data = copy.deepcopy(data)
+    if data.get("controller", {}).get("kind") == "open_loop":
+        data["controller"] = {"kind": "none"}
+    try:
+        return config_from_dict(data)
+    except ConfigError as error:
+        raise ValueError(f"{path}: the config in the metadata is not valid: {error}") from None
+
+
+def _from_version_1(arrays: dict, meta: dict, path) -> tuple[dict, dict]:
+    """A version-1 result as version 2 holds it: the paper model's deviations from its
+    linearization configuration `(theta0, X0)` made absolute, its energy given zero
+    potential at y = 0, its `target_joints` absolute. Other models' files are the same."""
+    meta = dict(meta, format_version=FORMAT_VERSION)
+    if meta.get("config", {}).get("model", {}).get("kind") != "paper":
+        return arrays, meta
+    config = config_of(meta, path)
+    pose0 = np.asarray(config.model.linearization_pose, float)
+    geometry = config.params.geometry
+    theta0 = np.asarray(inverse_kinematics(geometry, jnp.asarray(pose0)).theta, float)
+    weight = float(config.params.inertia.platform_mass) * np.asarray(config.params.gravity)
+    arrays = dict(
+        arrays,
+        theta=arrays["theta"] + theta0,
+        pose=arrays["pose"] + pose0,
+        energy=arrays["energy"] - weight @ pose0[:2],
+    )
+    controller = meta["config"].get("controller", {})
+    if controller.get("target_joints") is not None:
+        target = (np.asarray(controller["target_joints"], float) + theta0).tolist()
+        config_data = dict(meta["config"], controller=dict(controller, target_joints=target))
+        meta = dict(meta, config=config_data)
+    return arrays, meta
 
 
 def csv_table(arrays: dict[str, np.ndarray]) -> tuple[list[str], np.ndarray]:

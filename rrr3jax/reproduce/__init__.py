@@ -19,12 +19,10 @@ from pathlib import Path
 from rrr3jax.reproduce.cases import (
     PAPER_WINDOW,
     full_cases,
-    home_joint_angles,
     paper_cases,
     run_case,
 )
 from rrr3jax.reproduce.cases import Case as Case
-from rrr3jax.reproduce.claims import STEP
 from rrr3jax.reproduce.claims import StepSummary as StepSummary
 from rrr3jax.reproduce.claims import summarize as summarize
 from rrr3jax.reproduce.document import (
@@ -58,13 +56,11 @@ def _tune(progress, label: str, **kwargs) -> Tuned:
     return design
 
 
-def tuned_designs(home_theta, progress: Callable[[str], None] | None = None) -> list[Tuned]:
+def tuned_designs(progress: Callable[[str], None] | None = None) -> list[Tuned]:
     """The paper model tuned from the printed gains, then the full model (task
-    formulation) tuned from the paper model's result.
+    formulation) tuned from the paper model's result, both for the paper's step.
 
     Args:
-      home_theta: (3,) actuated joint angles of canonical-1 at home [rad]
-        (`home_joint_angles()`); the full model's step starts there.
       progress: called on the host after each tuning with one line saying what it
         found; None for none.
 
@@ -76,7 +72,6 @@ def tuned_designs(home_theta, progress: Callable[[str], None] | None = None) -> 
         "paper model (eq. 31), PD + gravity compensation, from the printed gains",
         name="tuned_paper",
         model=PAPER_MODEL,
-        target=[STEP] * 3,
         duration=PAPER_WINDOW,
     )
     full = _tune(
@@ -85,7 +80,6 @@ def tuned_designs(home_theta, progress: Callable[[str], None] | None = None) -> 
         "model's tuned gains",
         name="tuned_full",
         model=FULL_TASK,
-        target=(home_theta + STEP).tolist(),
         duration=PAPER_WINDOW,
         start=(paper.kp, paper.kd),
         iterations=FULL_ITERATIONS,
@@ -96,43 +90,39 @@ def tuned_designs(home_theta, progress: Callable[[str], None] | None = None) -> 
     return [paper, full]
 
 
-def on_model(design: Tuned, suffix: str, label: str, model: dict, target) -> Case:
-    """The case of `design`'s gains applied to another model.
+def on_model(design: Tuned, suffix: str, label: str, model: dict) -> Case:
+    """The case of `design`'s gains (and step) applied to another model.
 
     Args:
       design: a tuned design. suffix: added to its case's name (`<name>_on_<suffix>`).
       label: the other model's words in the case's label.
       model: the other model's `[model]` table (e.g. `FULL_CONSTRAINED`).
-      target: (3,) the set point of the actuated joints on that model [rad].
     """
-    controller = dict(design.case.controller, target_joints=list(target))
     return Case(
         name=f"{design.case.name}_on_{suffix}",
         label=f"{label}, PD + gravity compensation, the gains of `{design.case.name}` "
         f"(Kp = {design.kp:.4g}, Kd = {design.kd:.4g})",
         model=model,
-        controller=controller,
+        controller=design.case.controller,
         duration=design.case.duration,
         save_every=design.case.save_every,
     )
 
 
-def tuned_cases(designs: list[Tuned], home_theta) -> list[Case]:
+def tuned_cases(designs: list[Tuned]) -> list[Case]:
     """Every tuned design on the paper model and on both formulations of the full model
     (`TUNED_CASES` cases).
 
     Args:
       designs: the two designs of `tuned_designs`.
-      home_theta: (3,) actuated joint angles at home [rad].
     """
     paper, full = designs
-    full_target = home_theta + STEP
     return [
         paper.case,
-        on_model(paper, "full", "full model (constrained)", FULL_CONSTRAINED, full_target),
+        on_model(paper, "full", "full model (constrained)", FULL_CONSTRAINED),
         full.case,
-        on_model(full, "constrained", "full model (constrained)", FULL_CONSTRAINED, full_target),
-        on_model(full, "paper", "paper model (eq. 31)", PAPER_MODEL, [STEP] * 3),
+        on_model(full, "constrained", "full model (constrained)", FULL_CONSTRAINED),
+        on_model(full, "paper", "paper model (eq. 31)", PAPER_MODEL),
     ]
 
 
@@ -147,8 +137,7 @@ def reproduce_paper(out_dir: Path, progress: Callable[[int, int, str], None] | N
         saying what the step found; None for none. Prints nothing itself.
     """
     start = time.perf_counter()
-    home_theta = home_joint_angles()
-    cases = paper_cases() + full_cases(home_theta)
+    cases = paper_cases() + full_cases()
     total = 2 + len(cases) + TUNED_CASES
     done = 0
 
@@ -158,8 +147,8 @@ def reproduce_paper(out_dir: Path, progress: Callable[[int, int, str], None] | N
         if progress is not None:
             progress(done, total, line)
 
-    designs = tuned_designs(home_theta, step)
-    cases += tuned_cases(designs, home_theta)
+    designs = tuned_designs(step)
+    cases += tuned_cases(designs)
     total = done + len(cases)
     results, curves, torques = {}, {}, {}
     for case in cases:

@@ -50,7 +50,7 @@ class Case:
 
 def paper_cases() -> list[Case]:
     """The printed model in both readings, with and without gravity, printed gains."""
-    pd = dict(kind="pd", kp=PAPER_KP, kd=PAPER_KD, target_joints=[STEP] * 3)
+    pd = dict(kind="pd", kp=PAPER_KP, kd=PAPER_KD, joint_step=STEP)
     cases = []
     for reading in ("eq31", "eq32_34"):
         for gravity in (True, False):
@@ -69,15 +69,14 @@ def paper_cases() -> list[Case]:
     return cases
 
 
-def full_cases(home_theta: np.ndarray) -> list[Case]:
+def full_cases() -> list[Case]:
     """The full model of canonical-1 with the paper's gains, PD and PD + gravity."""
-    target = (np.asarray(home_theta) + STEP).tolist()
     return [
         Case(
             name="full_pd",
             label="full model (constrained), plain PD, printed gains",
             model=dict(kind="full", formulation="constrained"),
-            controller=dict(kind="pd", kp=PAPER_KP, kd=PAPER_KD, target_joints=target),
+            controller=dict(kind="pd", kp=PAPER_KP, kd=PAPER_KD, joint_step=STEP),
             duration=PAPER_WINDOW,
         ),
         Case(
@@ -85,7 +84,7 @@ def full_cases(home_theta: np.ndarray) -> list[Case]:
             label="full model (task formulation) with massless links, PD + gravity "
             "compensation, printed gains: the paper's inertias with exact kinematics",
             model=dict(kind="full", formulation="task"),
-            controller=dict(kind="pd_gravity", kp=PAPER_KP, kd=PAPER_KD, target_joints=target),
+            controller=dict(kind="pd_gravity", kp=PAPER_KP, kd=PAPER_KD, joint_step=STEP),
             duration=LONG_HORIZON,
             massless_links=True,
         ),
@@ -93,7 +92,7 @@ def full_cases(home_theta: np.ndarray) -> list[Case]:
             name="full_pd_gravity",
             label="full model (constrained), PD + gravity compensation, printed gains",
             model=dict(kind="full", formulation="constrained"),
-            controller=dict(kind="pd_gravity", kp=PAPER_KP, kd=PAPER_KD, target_joints=target),
+            controller=dict(kind="pd_gravity", kp=PAPER_KP, kd=PAPER_KD, joint_step=STEP),
             duration=LONG_HORIZON,
         ),
     ]
@@ -113,18 +112,6 @@ def case_config(case: Case, dt: float = 1e-3, save_every: int = 10) -> Config:
         for key in ("proximal_mass", "distal_mass"):
             data["inertia"][key] = [0.0, 0.0, 0.0]
     return config_from_dict(data, source=f"canonical-1 ({case.name})")
-
-
-def home_joint_angles() -> np.ndarray:
-    """canonical-1's actuated angles at its initial pose (3,) [rad]."""
-    import jax.numpy as jnp
-
-    from rrr3jax.kinematics.ik import inverse_kinematics
-
-    config = config_from_dict(canonical_data())
-    return np.asarray(
-        inverse_kinematics(config.params.geometry, jnp.asarray(config.initial_pose)).theta
-    )
 
 
 def write_csv(path: Path, arrays: dict) -> None:

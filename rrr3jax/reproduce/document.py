@@ -127,11 +127,11 @@ def tuned_section(designs, results: dict, curves: dict, torques: dict) -> list[s
     """Markdown: the tuned gains, their response on every model, and the closed forms.
 
     `curves`: name -> (t, q) of every case; `torques`: name -> tau (N, 3) [N m]."""
-    from rrr3jax.reproduce.cases import case_config, full_cases, home_joint_angles
+    from rrr3jax.reproduce.cases import case_config, full_cases
 
     paper_config = case_config(paper_cases()[0])
     rotor = float(paper_config.params.inertia.rotor[0])
-    full_inertia = step_inertia(case_config(full_cases(home_joint_angles())[-1]))
+    full_inertia = step_inertia(case_config(full_cases()[-1]))
     lines = [
         "## Gains that give the reported response",
         "",

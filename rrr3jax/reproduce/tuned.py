@@ -58,10 +58,10 @@ class Tuned:
     seconds: float = 0.0
 
 
-def _tuning_simulation(model: dict, target: list[float], start: tuple[float, float]):
+def _tuning_simulation(model: dict, start: tuple[float, float]):
     data = copy.deepcopy(canonical_data())
     data["model"] = dict(model)
-    data["controller"] = dict(kind="pd_gravity", kp=start[0], kd=start[1], target_joints=target)
+    data["controller"] = dict(kind="pd_gravity", kp=start[0], kd=start[1], joint_step=STEP)
     data["simulation"] = dict(
         duration=TUNING_HORIZON,
         dt=1e-3,
@@ -75,7 +75,6 @@ def tune_design(
     name: str,
     label: str,
     model: dict,
-    target: list[float],
     duration: float,
     start: tuple[float, float] = (PAPER_KP, PAPER_KD),
     iterations: int = 60,
@@ -91,13 +90,13 @@ def tune_design(
     options = TuneOptions(
         optimizer=optimizer, iterations=iterations, tie_joints=True, gradient=gradient
     )
-    result = tune(_tuning_simulation(model, target, start), loss, options=options)
+    result = tune(_tuning_simulation(model, start), loss, options=options)
     kp, kd = float(result.gains.kp[0]), float(result.gains.kd[0])
     case = Case(
         name=name,
         label=f"{label}, gains tuned by gradient (Kp = {kp:.4g}, Kd = {kd:.4g})",
         model=model,
-        controller=dict(kind="pd_gravity", kp=kp, kd=kd, target_joints=target),
+        controller=dict(kind="pd_gravity", kp=kp, kd=kd, joint_step=STEP),
         duration=duration,
         save_every=1,
     )

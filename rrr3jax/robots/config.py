@@ -74,16 +74,17 @@ class TrajectoryConfig:
 class ControllerConfig:
     """The `[controller]` section; fields that do not apply to `kind` are None.
 
-    Feedback kinds take at most one of `target_joints`, `target_pose` or
-    `trajectory`; with none, the consumer holds the initial configuration.
+    Feedback kinds take at most one of `target_joints`, `joint_step`, `target_pose`
+    or `trajectory`; with none, the consumer holds the initial configuration. Every
+    target means the same for every model: absolute joint angles and poses.
 
     Attributes:
       kind: "none", "pd", "pd_gravity", "computed_torque" or "open_loop".
       kp, kd: (3,) feedback gains (default 0.01 and 0.1, the paper's); units as in
         `rrr3jax.controllers.Gains`.
-      target_joints: (3,) joint angles [rad]: absolute for the full model, but
-        deviations q from the linearization configuration for the paper model (the
-        paper's step is 0.005 rad).
+      target_joints: (3,) joint angles [rad].
+      joint_step: (3,) a step of the joint angles from their initial values [rad]
+        (the paper's experiment: 0.005 rad on every joint).
       target_pose: (3,) pose (x [m], y [m], phi [rad]).
       trajectory: a `TrajectoryConfig`.
       space: "joint" or "task" (computed torque only).
@@ -99,6 +100,7 @@ class ControllerConfig:
     kp: np.ndarray | None
     kd: np.ndarray | None
     target_joints: np.ndarray | None
+    joint_step: np.ndarray | None
     target_pose: np.ndarray | None
     trajectory: TrajectoryConfig | None
     space: str | None
@@ -240,11 +242,12 @@ def config_from_dict(data: dict, source: str = "<dict>", base_dir=None, dtype=No
         model, controller = v["model"], v["controller"]
         if model["kind"] == "paper" and model["linearization_pose"] is None:
             model["linearization_pose"] = v["initial"]["pose"]
-        targets = ("target_joints", "target_pose", "trajectory")
+        targets = ("target_joints", "joint_step", "target_pose", "trajectory")
         if len(given := [k for k in targets if controller[k] is not None]) > 1:
             raise ConfigError(
                 f"controller.{given[1]}: give only one of controller.target_joints,"
-                f" target_pose or trajectory, got {' and '.join(given)}; remove one"
+                f" joint_step, target_pose or trajectory, got {' and '.join(given)};"
+                " remove one"
             )
         poses = {
             "initial.pose": v["initial"]["pose"],

@@ -97,6 +97,9 @@ _SECTIONS = {
         "kp": _vec("gains", 0.0, default=(0.01,) * 3, broadcast=True, only_for=FEEDBACK_KINDS),
         "kd": _vec("gains", 0.0, default=(0.1,) * 3, broadcast=True, only_for=FEEDBACK_KINDS),
         "target_joints": _vec("joint angles [rad]", default=None, only_for=FEEDBACK_KINDS),
+        "joint_step": _vec(
+            "joint angle steps [rad]", default=None, broadcast=True, only_for=FEEDBACK_KINDS
+        ),
         "target_pose": _vec(_POSE, default=None, only_for=FEEDBACK_KINDS),
         "trajectory": _Key("table", default=None, only_for=FEEDBACK_KINDS, fields=_TRAJECTORY),
         "space": _Key(

@@ -56,9 +56,10 @@ def rollout_batch(
       The `Trajectory` of every element, each leaf with a leading axis B.
     """
     size = _batch_size(batch)
-    # The robot parameters go in per element even where the batch shares them: XLA keeps
-    # a shared value's work inside the loop (the paper model's linearization, for one),
-    # and per element it runs vectorized with the rest (~1.5x faster for the paper model).
+    # The robot parameters go in per element even where the batch shares them: in the
+    # loop, a shared value meets the batched state through broadcasts, while per element
+    # everything runs vectorized alike (~1.4x faster for the task model, ~1.7x for the
+    # paper model).
     params = jax.tree_util.tree_map(
         lambda x: jnp.broadcast_to(x, (size, *jnp.shape(x))), sim.params
     )

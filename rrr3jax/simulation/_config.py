@@ -15,6 +15,7 @@ from rrr3jax.controllers import (
     ComputedTorque,
     Gains,
     JointSetpoint,
+    JointStep,
     NoTorque,
     OpenLoop,
     PDGravity,
@@ -24,7 +25,7 @@ from rrr3jax.controllers import (
 from rrr3jax.dynamics.constrained import ConstrainedModel
 from rrr3jax.dynamics.paper import PaperModel
 from rrr3jax.dynamics.task import TaskModel
-from rrr3jax.robots.config import Config, ConfigError
+from rrr3jax.robots.config import Config
 
 
 def build_model(config: Config, dtype):
@@ -40,51 +41,45 @@ def build_model(config: Config, dtype):
     return ConstrainedModel() if model.formulation == "constrained" else TaskModel()
 
 
-def _joint_target(model, params, pose, dtype):
-    state = model.initial_state(params, jnp.asarray(pose, dtype), jnp.zeros(3, dtype))
+def joint_angles(model, params, pose: jax.Array) -> jax.Array:
+    """The model's joint angles (3,) [rad] at a platform pose (3,) at rest (for the paper
+    model, those of its linear map, `theta0 + J^-1 (X - X0)`)."""
+    state = model.initial_state(params, pose, jnp.zeros_like(pose))
     return model.observe(params, state).theta
 
 
 def build_reference(config: Config, model, params, dtype):
     """The reference of `[controller]`; without a target, the initial configuration held.
 
-    The paper model's coordinates are deviations from its linearization pose (its
-    observed pose is `X - X0`), so its pose set points are given as deviations too.
+    Targets are absolute joint angles and poses for every model; a `joint_step` is
+    taken from the model's joint angles at the initial pose.
 
     Args:
       config: the configuration.
       model: the model `build_model` made (its initial state gives the joint angles).
       params: the robot, in `dtype`.
       dtype: float dtype of the reference's leaves.
-
-    Raises:
-      ConfigError: for a trajectory with the paper model.
     """
     c = config.controller
-    paper = isinstance(model, PaperModel)
-    origin = model.linearization_pose if paper else jnp.zeros(3, dtype)
     if c.trajectory is not None:
-        if paper:
-            where = "" if config.source == "<dict>" else f"{config.source}: "
-            raise ConfigError(
-                f"{where}controller.trajectory: the paper model tracks set points only (its "
-                "coordinates are deviations from model.linearization_pose); use "
-                "controller.target_pose or target_joints, or model.kind = 'full'"
-            )
         tr = c.trajectory
-        start = np.array([tr.center[0] + tr.radius, tr.center[1], tr.phi])
+        start = jnp.asarray([tr.center[0] + tr.radius, tr.center[1], tr.phi], dtype)
         return CircleTrajectory(
             jnp.asarray(tr.center, dtype),
             jnp.asarray(tr.radius, dtype),
             jnp.asarray(tr.period, dtype),
             jnp.asarray(tr.phi, dtype),
-            _joint_target(model, params, start, dtype),
+            joint_angles(model, params, start),
         )
     if c.target_joints is not None:
         return JointSetpoint(jnp.asarray(c.target_joints, dtype))
+    if c.joint_step is not None:
+        step = jnp.asarray(c.joint_step, dtype)
+        initial = joint_angles(model, params, jnp.asarray(config.initial_pose, dtype))
+        return JointStep(step, initial + step)
     target = c.target_pose if c.target_pose is not None else config.initial_pose
     pose = jnp.asarray(target, dtype)
-    return PoseSetpoint(pose - origin, _joint_target(model, params, pose, dtype))
+    return PoseSetpoint(pose, joint_angles(model, params, pose))
 
 
 def build_controller(config: Config, model, dtype):

@@ -24,13 +24,12 @@ import re
 from collections.abc import Iterable, Mapping
 from typing import Any, NamedTuple
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.tree_util import KeyPath, keystr, tree_flatten_with_path, tree_map_with_path
 
-from rrr3jax.controllers.references import CircleTrajectory, PoseSetpoint
-from rrr3jax.dynamics.paper import PaperModel
+from rrr3jax.controllers.references import CircleTrajectory, JointStep, PoseSetpoint
+from rrr3jax.simulation._config import joint_angles
 from rrr3jax.simulation._simulation import Simulation
 
 ELEMENT_FIELDS = ("params", "gains", "reference", "initial", "actuation")
@@ -118,10 +117,11 @@ def resolve(sim: Simulation, name: str) -> Leaf:
 
 def needs_reference_refresh(names: Iterable[str]) -> bool:
     """Whether setting these resolved names moves the reference's joint angles: a
-    geometry or reference leaf is set and the joint angles themselves are not."""
+    geometry, reference or initial-state leaf is set and the joint angles themselves
+    are not."""
     bases = {name.split("[")[0] for name in names}
     return not JOINT_LEAVES & bases and any(
-        base.startswith(("geometry.", "reference.")) for base in bases
+        base.startswith(("geometry.", "reference.", "initial.")) for base in bases
     )
 
 
@@ -129,9 +129,10 @@ def with_values(sim: Simulation, values: Mapping[str, Any]) -> Simulation:
     """`sim` with the named leaves set, for use inside `jax.jit` and `jax.vmap` too.
 
     A number given for a vector leaf (or part) broadcasts: `{"gains.kp": 5.0}` sets all
-    three joints. Where a geometry or reference leaf is set, the reference's joint
-    angles are recomputed from its pose (`refresh_reference`), so a joint controller
-    still aims at the same pose, unless the joint angles are set too.
+    three joints. Where a geometry, reference or initial-state leaf is set, the
+    reference's joint angles are recomputed (`refresh_reference`), so a joint controller
+    still aims at the same pose (or steps from the new initial pose), unless the joint
+    angles are set too.
 
     Args:
       sim: the simulation.
@@ -191,23 +192,18 @@ def batch_axes(sim: Simulation, names: Iterable[str] | None = None) -> Simulatio
     return tree_map_with_path(lambda path, _: 0 if batched(path) else None, sim)
 
 
-def _joint_angles(sim: Simulation, pose: jax.Array) -> jax.Array:
-    state = sim.model.initial_state(sim.params, pose, jnp.zeros_like(pose))
-    return sim.model.observe(sim.params, state).theta
-
-
 def refresh_reference(sim: Simulation):
-    """`sim.reference` with its joint angles recomputed from its pose for `sim.params`.
-
-    As `Simulation.from_config` makes them: the paper model's pose set points are
-    deviations from its linearization pose, its joint angles deviations too.
-    """
-    reference = sim.reference
+    """`sim.reference` with its joint angles recomputed for `sim.params`, as
+    `Simulation.from_config` makes them: from a pose set point's pose, a trajectory's
+    start, or a joint step's initial pose (`sim.initial.pose`)."""
+    reference, model, params = sim.reference, sim.model, sim.params
     if isinstance(reference, PoseSetpoint):
-        origin = sim.model.linearization_pose if isinstance(sim.model, PaperModel) else 0.0
-        return reference._replace(theta=_joint_angles(sim, reference.pose_target + origin))
+        return reference._replace(theta=joint_angles(model, params, reference.pose_target))
+    if isinstance(reference, JointStep):
+        initial = joint_angles(model, params, sim.initial.pose)
+        return reference._replace(theta=initial + reference.step)
     if isinstance(reference, CircleTrajectory):
         c = reference.center
         start = jnp.stack([c[0] + reference.radius, c[1], reference.orientation])
-        return reference._replace(theta_start=_joint_angles(sim, start))
+        return reference._replace(theta_start=joint_angles(model, params, start))
     return reference

@@ -48,11 +48,10 @@ class Trajectory(NamedTuple):
       t: (N,) time [s].
       theta, theta_rate: (N, 3) actuated angles [rad] and rates [rad/s].
       pose, pose_rate: (N, 3) `(x, y, phi)` [m, m, rad] and its rates [m/s, m/s, rad/s]
-        (deviations from the linearization configuration for the paper model, as are
-        `theta` and `theta_rate`).
+        (`theta` and `pose` absolute, for every model).
       tau: (N, 3) actuator torques commanded at the sample [N m].
       platform_wrench: (N, 3) the paper's `tau_x` `(fx, fy, mz)` [N, N, N m].
-      energy: (N,) `T + V` [J].
+      energy: (N,) `T + V` [J] (zero potential at y = 0).
       work: (N,) actuator work since t = 0 [J].
       type_i_margin, type_ii_margin: (N,) singularity margins in [0, 1].
       working_modes: (N, 3) elbow signs.
@@ -105,7 +104,12 @@ def init(sim: Simulation) -> State:
 
 
 def step(sim: Simulation, state: State) -> State:
-    """One integrator step of `sim.dt` from `state` (frozen where its status is not OK)."""
+    """One integrator step of `sim.dt` from `state` (frozen where its status is not OK).
+
+    A loop of steps runs faster on `sim.replace(model=sim.model.for_params(sim.params))`,
+    as `rollout` does: the model's robot-only work (the paper model's linearization) is
+    then done once, not at every step.
+    """
     model, params = sim.model, sim.params
     dt = jnp.asarray(sim.dt, state.work.dtype)
     index = state.index
@@ -175,6 +179,7 @@ def rollout(sim: Simulation) -> Trajectory:
       The `Trajectory` of `sim.num_saved` samples, the initial state first; from the
       first step whose status is not OK the state stays frozen.
     """
+    sim = sim.replace(model=sim.model.for_params(sim.params))  # robot-only work, once
     advance = lambda state, _: (step(sim, state), None)  # noqa: E731
     body = jax.checkpoint(advance) if sim.checkpoint else advance
     group = steps_per_loop(sim.save_every, stage_loop(sim.model, sim.stage_loop))

@@ -172,8 +172,7 @@ class Simulation:
         "continuous"; without a target the controller holds the initial configuration.
 
         Raises:
-          ConfigError: for a combination the config schema admits but the models do
-            not (a trajectory with the paper model).
+          ValueError: where an open-loop controller's torque file cannot be read.
         """
         dtype = dtype or jnp.result_type(float)
         params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), config.params)

@@ -15,15 +15,14 @@ names leaves of `sim` by their paths in the tree, written with dots
 A name may end in an index, `gains.kp[0]` or `geometry.base[2,1]`, to set one
 element; a scalar value given for a vector leaf broadcasts (`gains.kp` = 5 sets
 all three joints). A unique last part is enough (`kp`, `platform_mass`).
-Everything not swept keeps the value of `sim`. Where the geometry or a pose of
-the reference is swept, the reference's joint angles (`PoseSetpoint.theta`,
-`CircleTrajectory.theta_start`) are recomputed for each element
-(`rrr3jax.simulation.refresh_reference`), so a joint controller still aims at
-the same pose. Other derived values are not: the link inertias stay those of
-`sim` when lengths or masses are swept, and a swept initial state leaves the
-reference where `sim` has it. For the paper model, `reference.pose_target` and
-the joint angles are deviations from its linearization pose, as
-`Simulation.from_config` makes them.
+Everything not swept keeps the value of `sim`. Where the geometry, a pose of
+the reference or the initial state is swept, the reference's joint angles
+(`PoseSetpoint.theta`, `JointStep.theta`, `CircleTrajectory.theta_start`) are
+recomputed for each element (`rrr3jax.simulation.refresh_reference`), so a joint
+controller still aims at the same pose, and a joint step starts from each
+element's initial pose. Other derived values are not: the link inertias stay
+those of `sim` when lengths or masses are swept, and a set point stays where
+`sim` has it when the initial state is swept.
 
 How it runs: the swept values are written into per-element NumPy copies of the
 leaves of `rrr3jax.simulation.ELEMENT_FIELDS` of `sim` on the host, so one

@@ -10,6 +10,11 @@ sweep in `folder`, computing only the chunks not found there, and refuses a
 folder of another sweep. `load_stored(folder)` reads a finished one back.
 `rrr3jax sweep` writes its folders through this module.
 
+Format version 2 keeps absolute joint angles and poses for every model and records the
+model in the manifest. In version 1 the paper model's joint targets and kept `theta`
+and `pose` were deviations from its linearization configuration: such a folder is not
+resumed (its chunks would mix two meanings), and `load_stored` reads it as stored.
+
 Under `jax.distributed`, every process runs the same call and reads the folder
 (which they share); only process 0 writes.
 
@@ -44,6 +49,7 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 
+from rrr3jax.dynamics.paper import PaperModel
 from rrr3jax.io.results import atomic_write, write_csv
 from rrr3jax.simulation import Simulation
 from rrr3jax.sweeps._sweep import Chunk, Plan, SweepOptions, SweepResult, plan, sweep
@@ -51,7 +57,7 @@ from rrr3jax.sweeps.batches import Batch
 
 FORMAT = "rrr3jax-sweep"
 """The `format` of `sweep.json`, which resuming checks."""
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 """The version of that format."""
 MANIFEST, METRICS, TABLE, TRAJECTORIES = (
     "sweep.json",
@@ -67,6 +73,9 @@ _FOLDER_MESSAGES = {
     "chunk_size": "chunk_size {wanted} differs from the resumed sweep's {found}; "
     "leave chunk_size None",
     "not_empty": "{folder} exists and is not empty; pass force=True to write into it",
+    "old_format": "{folder} holds a paper-model sweep of format version {found}, whose "
+    "joint targets were deviations; its chunks cannot be resumed by format {wanted}: start "
+    "the sweep anew in another folder",
 }
 
 
@@ -77,9 +86,10 @@ class FolderError(ValueError):
       folder: the folder.
       reason: "no_manifest" (nothing to resume), "different_sweep" (the folder holds
         another sweep, or a file that is not a sweep's manifest), "chunk_size" (a chunk
-        size other than the folder's), "not_empty" (a new sweep into a folder in use).
-      found, wanted: the folder's hash or chunk size and this sweep's, for the two
-        reasons that compare them (None for the others).
+        size other than the folder's), "not_empty" (a new sweep into a folder in use),
+        "old_format" (a paper-model sweep of format version 1, not resumable).
+      found, wanted: the folder's hash, chunk size or format version and this sweep's,
+        for the reasons that compare them (None for the others).
     """
 
     def __init__(self, folder: Path, reason: str, found: Any = None, wanted: Any = None):
@@ -213,6 +223,7 @@ class StoredSweep:
         return dict(
             format=FORMAT,
             format_version=FORMAT_VERSION,
+            model=type(self.sim.model).__name__,
             hash=self.identity.digest,
             config=self.identity.config,
             names=list(self.batch.names),
@@ -276,13 +287,18 @@ class StoredSweep:
         _write_json(self.folder / MANIFEST, complete)
 
 
-def _resumed_options(folder: Path, options: SweepOptions, identity: Identity) -> SweepOptions:
+def _resumed_options(
+    folder: Path, sim: Simulation, options: SweepOptions, identity: Identity
+) -> SweepOptions:
     """`options` with the chunk size of the sweep in `folder`, checked to be this one."""
     manifest = _read_manifest(folder)
     if manifest is None:
         raise FolderError(folder, "no_manifest")
     if manifest.get("format") != FORMAT or manifest.get("hash") != identity.digest:
         raise FolderError(folder, "different_sweep", manifest.get("hash"), identity.digest)
+    version = manifest.get("format_version", 1)
+    if version == 1 and isinstance(sim.model, PaperModel):
+        raise FolderError(folder, "old_format", version, FORMAT_VERSION)
     stored = manifest["chunk_size"]
     if options.chunk_size is not None and options.chunk_size != stored:
         raise FolderError(folder, "chunk_size", stored, options.chunk_size)
@@ -318,8 +334,9 @@ def prepare(
       identity: what identifies the sweep; None: `identity_of(sim, batch, options)`.
 
     Raises:
-      FolderError: the folder has no sweep to resume, holds another sweep or another
-        chunk size, or is not empty for a new sweep without `force`.
+      FolderError: the folder has no sweep to resume, holds another sweep, another
+        chunk size or a paper-model sweep of format version 1, or is not empty for a new
+        sweep without `force`.
       ValueError: for bad options or a sweep that `rrr3jax.sweeps.plan` refuses.
     """
     folder = Path(folder)
@@ -329,7 +346,7 @@ def prepare(
         )
     identity = identity_of(sim, batch, options) if identity is None else identity
     if resume:
-        options = _resumed_options(folder, options, identity)
+        options = _resumed_options(folder, sim, options, identity)
     setup = plan(sim, batch, options)
     finished = {}
     if resume:

@@ -103,8 +103,8 @@ def frame_samples(t: np.ndarray, times: np.ndarray, event_indices) -> np.ndarray
 def frame_joint_positions(result: Result, indices: np.ndarray):
     """`JointPositions` of the samples `indices` (F,) of one trajectory, arrays (F, 3, 2),
     in absolute coordinates."""
-    pose = np.asarray(result.arrays["pose"], dtype=float)[indices] + result.pose_offset
-    theta = np.asarray(result.arrays["theta"], dtype=float)[indices] + result.theta_offset
+    pose = np.asarray(result.arrays["pose"], dtype=float)[indices]
+    theta = np.asarray(result.arrays["theta"], dtype=float)[indices]
     positions = _joint_positions(result.config.params.geometry, pose, theta)
     return type(positions)(*(np.asarray(x, dtype=float) for x in positions))
 
@@ -128,8 +128,8 @@ class _Panel:
         self.flash_frames = flash_frames
         a = result.arrays
         self.t = np.asarray(a["t"], dtype=float)
-        self.theta = np.asarray(a["theta"], dtype=float) + result.theta_offset
-        self.centre = np.asarray(a["pose"], dtype=float)[:, :2] + result.pose_offset[:2]
+        self.theta = np.asarray(a["theta"], dtype=float)
+        self.centre = np.asarray(a["pose"], dtype=float)[:, :2]
         self.joints = frame_joint_positions(result, indices)
         self.events = find_events(a)
         self.event_frames = [int(np.searchsorted(indices, e.index)) for e in self.events]

@@ -4,14 +4,12 @@ it went through, its key numbers, the standard figures and a one-page `summary.m
 A result is an npz of `rrr3jax.io.results.save_npz`: per-sample arrays `(N, ...)` for
 one trajectory or `(B, N, ...)` for a batch (told apart by `t.ndim`), and metadata
 holding the config as `config_to_dict` wrote it, from which the robot is rebuilt.
-For the paper model `theta` and `pose` are deviations from the linearization
-configuration; `Result.theta_offset` and `pose_offset` turn them into absolute
-coordinates.
+`theta` and `pose` are absolute for every model (`load_npz` converts files of format
+version 1, where the paper model's were deviations).
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import functools
 import zipfile
@@ -23,11 +21,10 @@ import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
-from rrr3jax.controllers import CircleTrajectory, JointSetpoint
+from rrr3jax.controllers import CircleTrajectory, JointSetpoint, JointStep
 from rrr3jax.dynamics.base import STATUS_NAMES
-from rrr3jax.io.results import load_npz
-from rrr3jax.kinematics import inverse_kinematics
-from rrr3jax.robots.config import FEEDBACK_KINDS, Config, ConfigError, config_from_dict
+from rrr3jax.io.results import config_of, load_npz
+from rrr3jax.robots.config import FEEDBACK_KINDS, Config
 from rrr3jax.simulation import Trajectory
 from rrr3jax.simulation._config import build_model, build_reference
 from rrr3jax.simulation.events import Event, find_events
@@ -58,16 +55,13 @@ class Result:
     Attributes:
       arrays: per-sample arrays, `(N, ...)` or `(B, N, ...)` for a batch.
       metadata: the npz metadata. config: the `Config` rebuilt from it.
-      path: the file. theta_offset, pose_offset: (3,) added to the saved `theta`,
-        `pose` to get absolute angles [rad] and poses (zero but for the paper model).
+      path: the file.
     """
 
     arrays: dict[str, np.ndarray]
     metadata: dict
     config: Config
     path: Path
-    theta_offset: np.ndarray
-    pose_offset: np.ndarray
 
     @property
     def batch_size(self) -> int | None:
@@ -94,23 +88,6 @@ class Result:
         return dataclasses.replace(self, arrays=arrays)
 
 
-def _config_of(metadata: dict, path: Path) -> Config:
-    data = metadata.get("config")
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: no robot config in the metadata; make it with rrr3jax simulate")
-    data = copy.deepcopy(data)
-    if data.get("controller", {}).get("kind") == "open_loop":
-        # the torque file need not exist any more: the torques are saved
-        data["controller"] = {"kind": "none"}
-    try:
-        return config_from_dict(data)
-    except ConfigError as error:
-        raise ValueError(f"{path}: the config in the metadata is not valid: {error}") from None
-
-
-_inverse_kinematics = jax.jit(inverse_kinematics)
-
-
 def load_result(path: str | Path) -> Result:
     """Reads a result npz (one trajectory or a batch); `ValueError` if it is not one."""
     path = Path(path)
@@ -129,13 +106,7 @@ def load_result(path: str | Path) -> Result:
                 f"{path}: {name} has shape {arrays[name].shape}, expected {want} "
                 f"(t has shape {t.shape}); the file is damaged"
             )
-    config = _config_of(metadata, path)
-    theta_offset, pose_offset = np.zeros(3), np.zeros(3)
-    if config.model.kind == "paper":
-        pose_offset = np.asarray(config.model.linearization_pose, dtype=float)
-        geometry = config.params.geometry
-        theta_offset = np.asarray(_inverse_kinematics(geometry, pose_offset).theta, dtype=float)
-    return Result(arrays, metadata, config, path, theta_offset, pose_offset)
+    return Result(arrays, metadata, config_of(metadata, path), path)
 
 
 def choose_elements(result: Result, element: int | None, grid: bool) -> list[int]:
@@ -162,9 +133,8 @@ _response_metrics = jax.jit(response_metrics)
 
 def controller_reference(result: Result) -> tuple[np.ndarray, np.ndarray | None, bool] | None:
     """What the feedback controller of one trajectory tracked, at every saved sample:
-    its joint target (N, 3) (deviations for the paper model, as `theta` is saved), its
-    pose target (N, 3) (absolute; None for a joint set point) and whether it moves.
-    None without feedback."""
+    its joint target (N, 3), its pose target (N, 3) (None for a joint set point or
+    step) and whether it moves. None without feedback."""
     if result.config.controller.kind not in FEEDBACK_KINDS:
         return None
     config, dtype = result.config, jnp.result_type(float)
@@ -175,7 +145,7 @@ def controller_reference(result: Result) -> tuple[np.ndarray, np.ndarray | None,
     t = jnp.asarray(result.arrays["t"], dtype)
     joints = np.asarray(_reference_at(reference, params, t, "joints"))
     pose = None
-    if not isinstance(reference, JointSetpoint):
+    if not isinstance(reference, JointSetpoint | JointStep):
         pose = np.asarray(_reference_at(reference, params, t, "pose"))
     return joints, pose, isinstance(reference, CircleTrajectory)
 
@@ -214,14 +184,14 @@ def summary_numbers(result: Result) -> dict:
         joints, pose, moving = reference
         trajectory = Trajectory(**{k: jnp.asarray(a[k]) for k in SAMPLE_FIELDS}, final_state=None)
         response = _response_metrics(trajectory, jnp.asarray(joints, trajectory.theta.dtype))
-        final_pose = np.asarray(a["pose"][-1], dtype=float) + result.pose_offset
+        final_pose = np.asarray(a["pose"][-1], dtype=float)
         numbers["response"] = dict(
             {k: float(v) for k, v in response._asdict().items()},
             moving=moving,
             step=float(np.max(np.abs(joints[-1] - a["theta"][0]))),
             joint_error=joints[-1] - np.asarray(a["theta"][-1], dtype=float),
             pose_error=None if pose is None else pose[-1] - final_pose,
-            targets=dict(theta=joints, pose=None if pose is None else pose - result.pose_offset),
+            targets=dict(theta=joints, pose=pose),
         )
     return numbers
 
@@ -362,7 +332,6 @@ def save_report_figures(out_dir: Path, result: Result, per_element: list) -> lis
         fig.savefig(path, dpi=100)
         paths.append(path)
 
-    deviation = " (deviation from the linearization)" if result.config.model.kind == "paper" else ""
     for name, field, ylabels in _SERIES:
         fig = Figure(figsize=(7, 6))
         axes = fig.subplots(3, 1, sharex=True)
@@ -383,8 +352,6 @@ def save_report_figures(out_dir: Path, result: Result, per_element: list) -> lis
             ax.set_ylabel(ylabels[i])
             ax.grid(alpha=0.3)
         axes[-1].set_xlabel("t [s]")
-        if field in ("theta", "pose") and deviation:
-            axes[0].set_title(name.replace("_", " ") + deviation)
         if not single or targets[0].get(field) is not None:
             axes[0].legend(fontsize=7, ncol=4)
         save(fig, name)
