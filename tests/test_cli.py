@@ -9,8 +9,10 @@ energy test of `test_simulate.py`, so the two share one compilation.
 from __future__ import annotations
 
 import functools
+import os
 import re
 import shutil
+import stat
 import subprocess
 from pathlib import Path
 
@@ -20,7 +22,7 @@ import reference_model
 from helpers import PNG, canonical_path
 
 from rrr3jax import cli
-from rrr3jax.io.results import load_npz
+from rrr3jax.io.results import atomic_write, load_npz
 from rrr3jax.robots.config import load_config
 from rrr3jax.simulation import Simulation, simulate
 
@@ -357,6 +359,41 @@ def test_missing_output_folder(tmp_path, capsys, output):
     )
     assert_one_line_error(code, out, err, "simulate", f"the folder {missing} does not exist")
     assert files_under(tmp_path) == before and not missing.exists()
+
+
+@pytest.mark.parametrize("kind", ["pipe", "folder", "link"])
+def test_an_output_that_is_not_a_regular_file_is_refused_even_with_force(tmp_path, capsys, kind):
+    """A device, pipe, folder or link at `--out` is never replaced (`/dev/null` run as root
+    became a regular file): one line, exit 2, the path as it was."""
+    config = tmp_path / "robot.toml"
+    config.write_text(_config_text())
+    out = tmp_path / "r.npz"
+    if kind == "pipe":
+        os.mkfifo(out)
+    elif kind == "folder":
+        out.mkdir()
+    else:
+        (tmp_path / "target.npz").write_bytes(b"keep")
+        out.symlink_to(tmp_path / "target.npz")
+    before = files_under(tmp_path)
+    code, out_text, err = run_cli(capsys, "simulate", config, "--out", out, "--force")
+    what = {"pipe": "not a regular file", "folder": "a folder", "link": "a symbolic link"}[kind]
+    assert_one_line_error(code, out_text, err, "simulate", f"exists and is {what}")
+    assert files_under(tmp_path) == before
+    assert stat.S_ISFIFO(os.lstat(out).st_mode) == (kind == "pipe")
+    assert out.is_symlink() == (kind == "link") and out.is_dir() == (kind == "folder")
+    with pytest.raises(ValueError, match=f"exists and is {what}"):
+        atomic_write(out, lambda tmp: Path(tmp).write_bytes(b"new"))
+    assert files_under(tmp_path) == before
+
+
+def test_the_same_path_for_npz_and_csv_is_refused(tmp_path, capsys):
+    config = tmp_path / "robot.toml"
+    config.write_text(_config_text())
+    out = tmp_path / "r.npz"
+    code, out_text, err = run_cli(capsys, "simulate", config, "--out", out, "--csv", out)
+    assert_one_line_error(code, out_text, err, "simulate", "is the --out file too")
+    assert list(tmp_path.iterdir()) == [config]
 
 
 def test_console_script_help():

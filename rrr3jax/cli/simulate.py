@@ -43,6 +43,8 @@ def run(args) -> int:
     check_output_path(args.out, args.force)
     if args.csv is not None:
         check_output_path(args.csv, args.force)
+        if args.csv.resolve() == args.out.resolve():
+            raise ValueError(f"--csv {args.csv} is the --out file too; give two paths")
     if args.plot is not None:  # checked before anything is written
         if not args.plot.parent.is_dir():
             raise ValueError(

@@ -39,15 +39,35 @@ COLUMNS = {
 `save_csv` writes and the measurements `rrr3jax.identification` reads and writes."""
 
 
+def refuse_non_regular(path: str | Path) -> None:
+    """Raises `ValueError` where `path` exists and is not a regular file (a folder, a
+    device such as /dev/null, a pipe, a symbolic link): a write replaces regular files
+    only, `--force` or not."""
+    path = Path(path)
+    if path.is_symlink() or (path.exists() and not path.is_file()):
+        what = (
+            "a symbolic link"
+            if path.is_symlink()
+            else "a folder"
+            if path.is_dir()
+            else ("not a regular file")
+        )
+        raise ValueError(
+            f"{path} exists and is {what}; rrr3jax replaces only regular files: give another path"
+        )
+
+
 def check_output_path(path: str | Path, force: bool) -> Path:
     """`path` as a `Path`, checked before anything is computed for it.
 
     Raises:
-      ValueError: if `path` exists (without `force`) or its folder does not.
+      ValueError: if `path` exists (without `force`, or as anything but a regular file)
+        or its folder does not.
     """
     path = Path(path)
     if not path.parent.is_dir():
         raise ValueError(f"{path}: the folder {path.parent} does not exist; create it first")
+    refuse_non_regular(path)
     if path.exists() and not force:
         raise ValueError(f"{path} exists; pass --force to overwrite it")
     return path
@@ -56,8 +76,14 @@ def check_output_path(path: str | Path, force: bool) -> Path:
 def atomic_write(path: str | Path, write) -> None:
     """Runs `write(tmp)` on a new file beside `path` (with its suffix), then renames it
     over `path`: a reader never sees half a file. The file gets the mode of a new file
-    (0644 under the usual umask), not mkstemp's 0600."""
+    (0644 under the usual umask), not mkstemp's 0600.
+
+    Raises:
+      ValueError: where `path` exists and is not a regular file (`refuse_non_regular`);
+        nothing is written then.
+    """
     path = Path(path)
+    refuse_non_regular(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
     os.close(fd)
     try:
