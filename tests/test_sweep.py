@@ -339,6 +339,23 @@ def test_a_format_1_paper_model_sweep_is_not_resumed(sim, finished_folder, tmp_p
     assert {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()} == before
 
 
+def test_resuming_removes_the_temporary_files_of_a_killed_run(sim, finished_folder, tmp_path):
+    """The hidden files `atomic_write` was writing when a run was killed go on the next
+    run; a user's hidden files, and the results, stay as they were."""
+    folder = tmp_path / "killed"
+    shutil.copytree(finished_folder, folder)
+    left = [folder / "chunks" / ".chunk_00001.k3j_x9ab.npz", folder / ".metrics.q1w2e3r4.csv"]
+    kept = [folder / ".notes.txt", folder / "chunks" / ".chunk_00001.npz"]
+    for path in left + kept:
+        path.write_bytes(b"half")
+    result = run_stored(sim, grid(GRID), folder, OPTIONS, resume=True)
+    assert not result.computed.any()  # every chunk was there
+    assert not any(path.exists() for path in left)
+    assert all(path.read_bytes() == b"half" for path in kept)
+    for name in ("metrics.npz", "metrics.csv", "trajectories.npz"):
+        assert (folder / name).read_bytes() == (finished_folder / name).read_bytes()
+
+
 def test_other_keep_options_are_another_sweep(sim, finished_folder):
     options = dataclasses.replace(OPTIONS, keep_every=5)
     with pytest.raises(FolderError, match="holds a different sweep"):

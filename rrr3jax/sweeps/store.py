@@ -7,7 +7,9 @@ then the whole sweep: `metrics.npz` (one row per element: the swept values and
 every metric; the manifest as `metadata`), `metrics.csv`, and
 `trajectories.npz` where fields are kept. With `resume=True` it continues the
 sweep in `folder`, computing only the chunks not found there, and refuses a
-folder of another sweep. `load_stored(folder)` reads a finished one back.
+folder of another sweep. A killed run's temporary files (`.chunk_00003.<random>.npz`)
+are removed by the next run in the folder. `load_stored(folder)` reads a finished one
+back.
 `rrr3jax sweep` writes its folders through this module.
 
 Format version 2 keeps absolute joint angles and poses for every model and records the
@@ -66,6 +68,9 @@ MANIFEST, METRICS, TABLE, TRAJECTORIES = (
     "trajectories.npz",
 )
 """The files of a sweep's folder (beside `chunks/`)."""
+_TEMPORARY = re.compile(r"^\.(sweep|metrics|trajectories|chunk_\d{5})\.\w+\.(json|npz|csv)$")
+"""The names of `atomic_write`'s temporary files for those files, which a killed run
+leaves behind and the next run of the folder removes."""
 _FOLDER_MESSAGES = {
     "no_manifest": "{folder}: no sweep.json to resume; run with resume=False",
     "different_sweep": "{folder} holds a different sweep (simulation, batch or options "
@@ -265,13 +270,18 @@ class StoredSweep:
         return result
 
     def _start_folder(self) -> None:
-        """Creates the folder (clearing a new sweep's predecessor's chunks and outputs)
-        and writes the manifest of a running sweep."""
+        """Creates the folder (clearing a new sweep's predecessor's chunks and outputs),
+        removes the temporary files a killed run left, and writes the manifest of a
+        running sweep."""
         chunks = self.folder / "chunks"
         if not self.resume:
             self.folder.mkdir(exist_ok=True)
             for old in [*chunks.glob("chunk_*.npz"), self.folder / TRAJECTORIES]:
                 old.unlink(missing_ok=True)
+        for folder in (self.folder, chunks):
+            for left in folder.glob(".*"):
+                if _TEMPORARY.match(left.name) and left.is_file() and not left.is_symlink():
+                    left.unlink()
         chunks.mkdir(exist_ok=True)
         _write_json(self.folder / MANIFEST, self.manifest())
 
