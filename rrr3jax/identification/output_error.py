@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.algebra.safe_math import unwrap_near
 from rrr3jax.controllers.base import Gains
 from rrr3jax.controllers.open_loop import OpenLoop
@@ -273,10 +274,10 @@ def simulate_segment(
       `(theta, theta_rate)`, absolute joint angles [rad] and rates [rad/s].
     """
     model = sim.model
-    if is_paper(model):
-        theta_lin, pose_lin, jac = model.linearization(params)
-        deviation = unwrap_near(theta0 - theta_lin, jnp.zeros(3, theta0.dtype))
-        pose, twist = pose_lin + jac @ deviation, jac @ rate0
+    if is_paper(model):  # the pose of its linear map, as it observes it
+        deviation = unwrap_near(theta0 - model.linearization(params)[0], jnp.zeros_like(theta0))
+        observed = model.observe(params, Phase(deviation, rate0))
+        pose, twist = observed.pose, observed.pose_rate
     else:
         pose = forward_kinematics(params.geometry, theta0, guess).pose
         twist = pose_rate(params.geometry, pose, theta0, rate0)

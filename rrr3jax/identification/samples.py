@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from rrr3jax.algebra.phase import Phase
 from rrr3jax.algebra.safe_math import unwrap_near
 from rrr3jax.dynamics.base import Observation
 from rrr3jax.identification.data import (
@@ -194,10 +195,10 @@ def prepare(
     measured_rate = rate if data.theta_rate is None else data.theta_rate
     theta, rate, accel = (jnp.asarray(v, dtype) for v in (theta, rate, accel))
     tau = jnp.zeros_like(theta) if data.tau is None else jnp.asarray(data.tau, dtype)
-    if is_paper(model):  # the pose of its linear map
-        theta0, pose0, jac = model.linearization(params)
-        pose = pose0 + unwrap_near(theta - theta0, jnp.zeros(3, dtype)) @ jac.T
-        twist = rate @ jac.T
+    if is_paper(model):  # the pose of its linear map, as it observes it
+        deviation = unwrap_near(theta - model.linearization(params)[0], jnp.zeros(3, dtype))
+        observed = jax.vmap(model.observe, in_axes=(None, 0))(params, Phase(deviation, rate))
+        pose, twist = observed.pose, observed.pose_rate
     else:
         pose = jnp.asarray(poses_from_joints(params.geometry, theta, guess), dtype)
         twist = jax.vmap(pose_rate, in_axes=(None, 0, 0, 0))(params.geometry, pose, theta, rate)

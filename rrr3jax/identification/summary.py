@@ -117,14 +117,8 @@ def save_fit_figures(folder: Path, result: Identification) -> list[Path]:
             axes[i, 1].set_ylabel(rf"residual $\tau_{i + 1}$ [N m]")
             for ax in axes[i]:
                 ax.grid(alpha=0.3)
-        axes[0, 0].legend(fontsize=8)
         axes[0, 1].legend(fontsize=8)
-        axes[-1, 0].set_xlabel("t [s]")
-        axes[-1, 1].set_xlabel("t [s]")
-        fig.suptitle("Inverse-dynamics torque fit")
-        fig.tight_layout()
-        paths.append(folder / "fit_torque.png")
-        fig.savefig(paths[-1], dpi=110)
+        paths.append(_save_fit(fig, axes, "Inverse-dynamics torque fit", folder / "fit_torque.png"))
     if result.fit.get("output_error") is not None:
         simulated = result.fit["output_error"]
         n = simulated.shape[0]
@@ -139,14 +133,21 @@ def save_fit_figures(folder: Path, result: Identification) -> list[Path]:
             axes[i, 1].set_ylabel(rf"residual $\theta_{i + 1}$ [rad]")
             for ax in axes[i]:
                 ax.grid(alpha=0.3)
-        axes[0, 0].legend(fontsize=8)
-        axes[-1, 0].set_xlabel("t [s]")
-        axes[-1, 1].set_xlabel("t [s]")
-        fig.suptitle("Output-error fit (multiple shooting)")
-        fig.tight_layout()
-        paths.append(folder / "fit_output_error.png")
-        fig.savefig(paths[-1], dpi=110)
+        title, path = "Output-error fit (multiple shooting)", folder / "fit_output_error.png"
+        paths.append(_save_fit(fig, axes, title, path))
     return paths
+
+
+def _save_fit(fig, axes, title: str, path: Path) -> Path:
+    """Finishes a fit figure of (3, 2) axes (legend top left, time axes, title) and
+    writes it to `path`."""
+    axes[0, 0].legend(fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
 
 
 def write_report(

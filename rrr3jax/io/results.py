@@ -19,7 +19,8 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from rrr3jax.kinematics.ik import inverse_kinematics
+from rrr3jax.algebra.phase import Phase
+from rrr3jax.dynamics.paper import PaperModel
 from rrr3jax.robots.config import Config, ConfigError, config_from_dict
 from rrr3jax.simulation import Trajectory
 
@@ -44,17 +45,17 @@ def refuse_non_regular(path: str | Path) -> None:
     device such as /dev/null, a pipe, a symbolic link): a write replaces regular files
     only, `--force` or not."""
     path = Path(path)
-    if path.is_symlink() or (path.exists() and not path.is_file()):
-        what = (
-            "a symbolic link"
-            if path.is_symlink()
-            else "a folder"
-            if path.is_dir()
-            else ("not a regular file")
-        )
-        raise ValueError(
-            f"{path} exists and is {what}; rrr3jax replaces only regular files: give another path"
-        )
+    if path.is_symlink():
+        what = "a symbolic link"
+    elif path.is_dir():
+        what = "a folder"
+    elif path.exists() and not path.is_file():
+        what = "not a regular file"
+    else:
+        return
+    raise ValueError(
+        f"{path} exists and is {what}; rrr3jax replaces only regular files: give another path"
+    )
 
 
 def check_output_path(path: str | Path, force: bool) -> Path:
@@ -95,6 +96,16 @@ def atomic_write(path: str | Path, write) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def remove_temporaries(path: str | Path) -> None:
+    """Removes the temporary files `atomic_write` leaves beside `path` when a process is
+    killed while writing it (`.<stem>.<random><suffix>`). The name of `path` may hold
+    glob wildcards (`chunks/chunk_*.npz`); only regular files are removed."""
+    path = Path(path)
+    for left in path.parent.glob(f".{path.stem}.*{path.suffix}"):
+        if left.is_file() and not left.is_symlink():
+            left.unlink()
 
 
 def trajectory_arrays(trajectory: Trajectory) -> dict[str, np.ndarray]:
@@ -188,15 +199,14 @@ def _from_version_1(arrays: dict, meta: dict, path) -> tuple[dict, dict]:
     if meta.get("config", {}).get("model", {}).get("kind") != "paper":
         return arrays, meta
     config = config_of(meta, path)
-    pose0 = np.asarray(config.model.linearization_pose, float)
-    geometry = config.params.geometry
-    theta0 = np.asarray(inverse_kinematics(geometry, jnp.asarray(pose0)).theta, float)
-    weight = float(config.params.inertia.platform_mass) * np.asarray(config.params.gravity)
+    model = PaperModel(jnp.asarray(config.model.linearization_pose), config.model.reading)
+    zero = Phase(jnp.zeros(3), jnp.zeros(3))  # the linearization configuration at rest
+    theta0, _, pose0, _ = (np.asarray(v, float) for v in model.observe(config.params, zero))
     arrays = dict(
         arrays,
         theta=arrays["theta"] + theta0,
         pose=arrays["pose"] + pose0,
-        energy=arrays["energy"] - weight @ pose0[:2],
+        energy=arrays["energy"] + float(model.energy(config.params, zero)),  # v1: 0 at X0
     )
     controller = meta["config"].get("controller", {})
     if controller.get("target_joints") is not None:

@@ -52,7 +52,7 @@ import jax
 import numpy as np
 
 from rrr3jax.dynamics.paper import PaperModel
-from rrr3jax.io.results import atomic_write, write_csv
+from rrr3jax.io.results import atomic_write, remove_temporaries, write_csv
 from rrr3jax.simulation import Simulation
 from rrr3jax.sweeps._sweep import Chunk, Plan, SweepOptions, SweepResult, plan, sweep
 from rrr3jax.sweeps.batches import Batch
@@ -68,9 +68,6 @@ MANIFEST, METRICS, TABLE, TRAJECTORIES = (
     "trajectories.npz",
 )
 """The files of a sweep's folder (beside `chunks/`)."""
-_TEMPORARY = re.compile(r"^\.(sweep|metrics|trajectories|chunk_\d{5})\.\w+\.(json|npz|csv)$")
-"""The names of `atomic_write`'s temporary files for those files, which a killed run
-leaves behind and the next run of the folder removes."""
 _FOLDER_MESSAGES = {
     "no_manifest": "{folder}: no sweep.json to resume; run with resume=False",
     "different_sweep": "{folder} holds a different sweep (simulation, batch or options "
@@ -278,10 +275,8 @@ class StoredSweep:
             self.folder.mkdir(exist_ok=True)
             for old in [*chunks.glob("chunk_*.npz"), self.folder / TRAJECTORIES]:
                 old.unlink(missing_ok=True)
-        for folder in (self.folder, chunks):
-            for left in folder.glob(".*"):
-                if _TEMPORARY.match(left.name) and left.is_file() and not left.is_symlink():
-                    left.unlink()
+        for name in (MANIFEST, METRICS, TABLE, TRAJECTORIES, "chunks/chunk_*.npz"):
+            remove_temporaries(self.folder / name)
         chunks.mkdir(exist_ok=True)
         _write_json(self.folder / MANIFEST, self.manifest())
 
