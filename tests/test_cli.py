@@ -22,7 +22,8 @@ import reference_model
 from helpers import PNG, canonical_path
 
 from rrr3jax import cli
-from rrr3jax.io.results import atomic_write, load_npz
+from rrr3jax.io.files import atomic_write
+from rrr3jax.io.results import load_npz
 from rrr3jax.robots.config import load_config
 from rrr3jax.simulation import Simulation, simulate
 

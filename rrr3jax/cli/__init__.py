@@ -2,11 +2,15 @@
 `add_arguments(parser)` and `run(args) -> int`.
 
 Computes in float64 unless `--float32` is given (before or after the command).
-Bad input (a config error, a file that exists, a missing folder) prints one line
-on stderr and exits 2. The long commands (sweep, tune, identify, reproduce-paper)
-draw a progress bar on stderr where it is a terminal (`rrr3jax.cli.progress`);
-results and summaries go to stdout. Figures are drawn with matplotlib's Agg
-backend, chosen here once: the library never chooses one.
+Bad input (a config error, a value out of range, a file that exists, a missing or
+read-only folder, a damaged file) and a failure of the files or the environment (an
+OS error of reading or writing, out of memory) print one line on stderr and exit 2;
+outputs are checked before the work starts, staged under temporary names and moved
+into place together when the command has finished (`rrr3jax.io.files`), so a failed
+or interrupted command leaves nothing behind. The long commands (sweep, tune,
+identify, reproduce-paper) draw a progress bar on stderr where it is a terminal
+(`rrr3jax.cli.progress`); results and summaries go to stdout. Figures are drawn
+with matplotlib's Agg backend, chosen here once: the library never chooses one.
 
 Compiled programs are kept in JAX's persistent compilation cache, in the folder
 `$RRR3JAX_COMPILE_CACHE` (default `~/.cache/rrr3jax/jax`; `off` for none), so a
@@ -20,6 +24,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -68,8 +73,9 @@ def _epilog() -> str:
 
 def _parser() -> argparse.ArgumentParser:
     from rrr3jax import __version__
+    from rrr3jax.cli.common import ArgumentParser
 
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="rrr3jax",
         description=DESCRIPTION,
         epilog=_epilog(),
@@ -135,6 +141,21 @@ def _quiet_stdout() -> None:
         pass
 
 
+def _message(error: BaseException) -> str:
+    """One line saying what went wrong and where: an OS error as `PATH: reason`."""
+    if isinstance(error, OSError) and error.strerror and error.filename is not None:
+        paths = " -> ".join(str(p) for p in (error.filename, error.filename2) if p is not None)
+        return f"{paths}: {error.strerror}"
+    if isinstance(error, MemoryError):
+        return f"out of memory ({error or 'an allocation failed'}); ask for a smaller problem"
+    return " ".join(str(error).split())
+
+
+def _terminate(signum, frame):
+    """SIGTERM as an exception, so that staged outputs are removed on the way out."""
+    raise SystemExit(128 + signum)
+
+
 def main(argv=None) -> int:
     """Entry point of the `rrr3jax` console script and of `python -m rrr3jax`.
 
@@ -142,11 +163,16 @@ def main(argv=None) -> int:
       argv: the arguments after the program name (default: `sys.argv[1:]`).
 
     Returns:
-      The exit status: 0 on success, 2 for bad input (one line on stderr), 130 when
-      interrupted, 1 when stdout was closed early (a broken pipe).
+      The exit status: 0 on success; 2 for bad input and for a failure of the files or
+      the environment (an OS error, out of memory), with one line on stderr; 130 when
+      interrupted, 143 when terminated (SIGTERM); 1 when stdout was closed early (a
+      broken pipe) and for a bug, with its traceback.
     """
     parser = _parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as done:  # --help, --version (0) or a usage error (2, one line)
+        return done.code if isinstance(done.code, int) else 1
     # Read when JAX starts its CPU backend, at the first computation (none ran yet).
     os.environ["XLA_FLAGS"] = xla_flags_with_host_devices(
         os.environ.get("XLA_FLAGS", ""), _usable_cores()
@@ -162,6 +188,7 @@ def main(argv=None) -> int:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     from rrr3jax.robots.config import ConfigError
 
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         code = importlib.import_module(args.module).run(args)
         sys.stdout.flush()  # a closed pipe raises here, inside the try, not at exit
@@ -169,9 +196,8 @@ def main(argv=None) -> int:
     except BrokenPipeError:
         _quiet_stdout()
         return 1
-    except (ConfigError, ValueError, FileNotFoundError, FileExistsError) as error:
-        message = " ".join(str(error).split())
-        print(f"rrr3jax {args.command}: error: {message}", file=sys.stderr)
+    except (ConfigError, ValueError, OSError, MemoryError) as error:
+        print(f"rrr3jax {args.command}: error: {_message(error)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"rrr3jax {args.command}: interrupted", file=sys.stderr)

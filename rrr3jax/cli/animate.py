@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from rrr3jax.cli.common import number
 from rrr3jax.cli.report import add_selection_arguments
+
+positive = number(0, strict=True)
 
 # the defaults of rrr3jax.viz.animation, written out so that building the parser stays light
 DEFAULT_FPS, DEFAULT_MAX_FRAMES, DEFAULT_DPI = 25.0, 250, 80
@@ -17,19 +20,19 @@ def add_arguments(parser) -> None:
         "--out", type=Path, required=True, metavar="ROBOT.gif", help=".gif (or .mp4 with ffmpeg)"
     )
     parser.add_argument(
-        "--fps", type=float, default=DEFAULT_FPS, help="frames per second (default 25)"
+        "--fps", type=positive, default=DEFAULT_FPS, help="frames per second (default 25)"
     )
     parser.add_argument(
-        "--speed", type=float, default=1.0, help="playback speed, times real time (default 1)"
+        "--speed", type=positive, default=1.0, help="playback speed, times real time (default 1)"
     )
     parser.add_argument(
         "--max-frames",
-        type=int,
+        type=number(1, integer=True),
         default=DEFAULT_MAX_FRAMES,
         help="at most this many frames; longer results play at fewer frames per second",
     )
     parser.add_argument(
-        "--dpi", type=float, default=DEFAULT_DPI, help="pixels per inch (default 80)"
+        "--dpi", type=positive, default=DEFAULT_DPI, help="pixels per inch (default 80)"
     )
     add_selection_arguments(parser)
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")
@@ -39,17 +42,18 @@ def run(args) -> int:
     """Runs `rrr3jax animate` on the parsed `args`; returns the exit status (0)."""
     import time
 
-    from rrr3jax.io.results import check_output_path
+    from rrr3jax.io.files import Outputs
     from rrr3jax.viz.animation import RobotAnimation, movie_writer
     from rrr3jax.viz.report import choose_elements, load_result
 
-    check_output_path(args.out, args.force)
-    movie_writer(args.out, args.fps)  # an unknown format or no ffmpeg: say so before any work
-    result = load_result(args.result)
-    elements = choose_elements(result, args.element, args.grid)
-    start = time.perf_counter()
-    movie = RobotAnimation(result, elements, args.fps, args.speed, args.max_frames, args.dpi)
-    movie.save(args.out)
+    with Outputs(args.force) as outputs:
+        movie_file = outputs.file(args.out)
+        movie_writer(args.out, args.fps)  # an unknown format or no ffmpeg: said before the work
+        result = load_result(args.result)
+        elements = choose_elements(result, args.element, args.grid)
+        start = time.perf_counter()
+        movie = RobotAnimation(result, elements, args.fps, args.speed, args.max_frames, args.dpi)
+        movie.save(movie_file)
     elapsed = time.perf_counter() - start
     width, height = movie.frame_size
     plan = movie.plan

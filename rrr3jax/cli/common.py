@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+import math
 from pathlib import Path
 
 
@@ -104,17 +106,34 @@ def dtype_name(args) -> str:
     return "float32" if args.float32 else "float64"
 
 
-def output_folder(path: Path, force: bool) -> Path:
-    """Creates the output folder `path` and returns it.
+def number(low: float | None = None, *, strict: bool = False, integer: bool = False):
+    """An argparse `type` for a finite number `>= low` (`> low` with `strict`; an integer
+    with `integer`); argparse reports a value out of range in one line, exit 2.
 
-    Raises:
-      ValueError: its parent folder does not exist, or it exists, is not empty and
-        `force` is False.
+    Example: `parser.add_argument("--segment", type=number(0, strict=True))`.
     """
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise ValueError(f"{path}: the folder {path.parent} does not exist; create it first")
-    if path.exists() and any(path.iterdir()) and not force:
-        raise ValueError(f"{path} exists and is not empty; pass --force to write into it")
-    path.mkdir(exist_ok=True)
-    return path
+    bound = "" if low is None else f" {'>' if strict else '>='} {low:g}"
+    what = f"{'an integer' if integer else 'a finite number'}{bound}"
+
+    def parse(text: str):
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if not math.isfinite(value) or (
+            low is not None and (value <= low if strict else value < low)
+        ):
+            raise argparse.ArgumentTypeError(f"{text!r}: give {what}")
+        return value
+
+    parse.__name__ = what  # argparse names the type by it in some messages
+    return parse
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """`argparse.ArgumentParser` whose usage errors are one line on stderr, exit 2:
+    `rrr3jax COMMAND: error: what (see rrr3jax COMMAND --help)`."""
+
+    def error(self, message: str):
+        """Prints `message` as one line on stderr and exits 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")

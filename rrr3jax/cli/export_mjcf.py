@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rrr3jax.cli.common import add_config_argument, load
+from rrr3jax.cli.common import add_config_argument, load, number
 
 
 def add_arguments(parser) -> None:
@@ -16,7 +16,7 @@ def add_arguments(parser) -> None:
     )
     parser.add_argument(
         "--timestep",
-        type=float,
+        type=number(0, strict=True),
         help="MuJoCo timestep [s] (default: the dt of the config)",
     )
     parser.add_argument("--force", action="store_true", help="overwrite an existing file")
@@ -24,19 +24,15 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Runs `rrr3jax export-mjcf` on the parsed `args`; returns the exit status (0)."""
-    import numpy as np
-
+    from rrr3jax.io.files import atomic_write, check_output_path
     from rrr3jax.io.mjcf import export_mjcf
-    from rrr3jax.io.results import check_output_path
 
     check_output_path(args.out, args.force)
     config = load(args)
     timestep = args.timestep if args.timestep is not None else config.simulation.dt
-    if not (np.isfinite(timestep) and timestep > 0):
-        raise ValueError(f"--timestep must be a positive number of seconds, got {timestep}")
     xml = export_mjcf(
         config.params, config.initial_pose, timestep=timestep, pose_rate=config.initial_velocity
     )
-    args.out.write_text(xml)
+    atomic_write(args.out, lambda tmp: Path(tmp).write_text(xml), overwrite=args.force)
     print(f"wrote {args.out} (MuJoCo MJCF, timestep {timestep:g} s, keyframe 'initial')")
     return 0

@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from rrr3jax.cli.common import add_config_argument, load
+from rrr3jax.cli.common import add_config_argument, load, number
 from rrr3jax.cli.progress import add_quiet_argument
 
 
@@ -29,9 +29,9 @@ def add_arguments(parser) -> None:
         "--free", nargs="+", metavar="FIELD",
         help="inertia fields to estimate (default: one per identifiable combination)",
     )  # fmt: skip
-    parser.add_argument("--noise-theta", type=float, default=0.0, help="angle noise std [rad]")
-    parser.add_argument("--noise-rate", type=float, default=0.0, help="rate noise std [rad/s]")
-    parser.add_argument("--noise-tau", type=float, default=0.0, help="torque noise std [N m]")
+    parser.add_argument("--noise-theta", type=number(0), default=0.0, help="angle noise std [rad]")
+    parser.add_argument("--noise-rate", type=number(0), default=0.0, help="rate noise std [rad/s]")
+    parser.add_argument("--noise-tau", type=number(0), default=0.0, help="torque noise std [N m]")
     parser.add_argument(
         "--derivative", choices=("spline", "central"), default="spline",
         help="how missing rates and accelerations are computed",
@@ -40,7 +40,12 @@ def add_arguments(parser) -> None:
         "--smoothing", default="0",
         help="smoothing-spline penalty: 0 interpolates (noiseless data), 'gcv' chooses it",
     )  # fmt: skip
-    parser.add_argument("--segment", type=float, default=0.1, help="output-error segment [s]")
+    parser.add_argument(
+        "--segment",
+        type=number(0, strict=True),
+        default=0.1,
+        help="output-error segment [s], at least two samples (default 0.1)",
+    )
     parser.add_argument(
         "--control", choices=("continuous", "sampled"), default="continuous",
         help="how the measured torques are replayed (sampled: zero-order hold)",
@@ -67,7 +72,6 @@ def _smoothing(text: str) -> float | None:
 
 def run(args) -> int:
     """Runs `rrr3jax identify` on the parsed `args`; returns the exit status (0)."""
-    from rrr3jax.cli.common import output_folder
     from rrr3jax.cli.progress import progress_bar
     from rrr3jax.identification import (
         DataError,
@@ -77,55 +81,45 @@ def run(args) -> int:
         read_measurements,
     )
     from rrr3jax.identification.summary import write_report
+    from rrr3jax.io.files import Outputs
     from rrr3jax.simulation import Simulation
 
     estimators = tuple(e.strip() for e in args.estimators.split(",") if e.strip())
     smoothing = _smoothing(args.smoothing)
-    for name, value in (
-        ("theta", args.noise_theta),
-        ("rate", args.noise_rate),
-        ("tau", args.noise_tau),
-    ):
-        if not value >= 0:
-            raise ValueError(f"--noise-{name} {value}: a standard deviation must be >= 0")
-    if not args.out.parent.is_dir():
-        raise ValueError(
-            f"{args.out}: the folder {args.out.parent} does not exist; create it first"
+    with Outputs(args.force) as outputs:
+        folder = outputs.folder(args.out)
+        config = load(args)
+        data = read_measurements(args.data)
+        options = IdentifyOptions(
+            estimators=estimators,
+            free=args.free,
+            noise=Noise(args.noise_theta, args.noise_rate, args.noise_tau),
+            derivative=args.derivative,
+            smoothing=smoothing,
+            segment_duration=args.segment,
+            control=args.control,
+            replay_controller=args.replay_controller,
         )
-    if args.out.exists() and any(args.out.iterdir()) and not args.force:
-        raise ValueError(f"{args.out} exists and is not empty; pass --force to write into it")
-    config = load(args)
-    data = read_measurements(args.data)
-    options = IdentifyOptions(
-        estimators=estimators,
-        free=args.free,
-        noise=Noise(args.noise_theta, args.noise_rate, args.noise_tau),
-        derivative=args.derivative,
-        smoothing=smoothing,
-        segment_duration=args.segment,
-        control=args.control,
-        replay_controller=args.replay_controller,
-    )
-    sim = Simulation.from_config(config, config.params.gravity.dtype)
-    start = time.perf_counter()
+        sim = Simulation.from_config(config, config.params.gravity.dtype)
+        start = time.perf_counter()
 
-    def on_estimate(method: str, estimate) -> None:
-        bar.set_postfix_str(f"{method} loss {estimate.loss:.3g}", refresh=False)
-        bar.update(1)
+        def on_estimate(method: str, estimate) -> None:
+            bar.set_postfix_str(f"{method} loss {estimate.loss:.3g}", refresh=False)
+            bar.update(1)
 
-    with progress_bar(len(estimators), "identify", "estimator", args.quiet) as bar:
-        try:
-            result = identify(sim, data, options, callback=on_estimate)
-        except DataError as error:
-            raise error.at(str(args.data), csv_rows=True) from None
-    elapsed = time.perf_counter() - start
-    folder = output_folder(args.out, args.force)
-    header = (
-        f"# Identification of {Path(config.source).name} from {args.data.name}\n\n"
-        f"{data.t.size} samples over {data.t[-1] - data.t[0]:g} s, "
-        f"{config.model.kind} model, estimators: {', '.join(estimators)}; {elapsed:.1f} s.\n"
-    )
-    paths = write_report(folder, result, header=header)
+        with progress_bar(len(estimators), "identify", "estimator", args.quiet) as bar:
+            try:
+                result = identify(sim, data, options, callback=on_estimate)
+            except DataError as error:
+                raise error.at(str(args.data), csv_rows=True) from None
+        elapsed = time.perf_counter() - start
+        header = (
+            f"# Identification of {Path(config.source).name} from {args.data.name}\n\n"
+            f"{data.t.size} samples over {data.t[-1] - data.t[0]:g} s, "
+            f"{config.model.kind} model, estimators: {', '.join(estimators)}; "
+            f"{elapsed:.1f} s.\n"
+        )
+        paths = write_report(folder, result, header=header)
     report = result.identifiability
     if report is not None:
         print(f"regressor rank {report.rank} of {len(report.names)}; base parameters:")
@@ -135,5 +129,5 @@ def run(args) -> int:
         print(f"{method}: {estimate.iterations} iterations, loss {estimate.loss:.3g}, "
               f"{estimate.seconds:.1f} s")  # fmt: skip
     for path in paths:
-        print(f"wrote {path}")
+        print(f"wrote {args.out / path.relative_to(folder)}")
     return 0

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rrr3jax.cli.common import add_config_argument, load
+from rrr3jax.cli.common import add_config_argument, load, number
 
 MEASURES = ("type_ii_margin", "type_i_margin", "dexterity")
 """The measures of `rrr3jax.kinematics.workspace.workspace_map` that `--map` can draw."""
@@ -25,7 +25,10 @@ def add_arguments(parser) -> None:
         help="quantity of --map (default type_ii_margin)",
     )
     parser.add_argument(
-        "--grid", type=int, default=121, help="points per axis of --map (default 121)"
+        "--grid",
+        type=number(2, integer=True),
+        default=121,
+        help="points per axis of --map (default 121)",
     )
     parser.add_argument("--force", action="store_true", help="overwrite existing PNGs")
 
@@ -36,15 +39,46 @@ def _fmt(values) -> str:
 
 def run(args) -> int:
     """Runs `rrr3jax kinematics` on the parsed `args`; returns the exit status (0)."""
-    from rrr3jax import kinematics as k
-    from rrr3jax.io.results import check_output_path
+    from rrr3jax.io.files import Outputs, refuse_same_paths
     from rrr3jax.kinematics.workspace import workspace_map
     from rrr3jax.viz import plotting
 
+    refuse_same_paths(draw=args.draw, map=args.map)
+    for option, path in (("--draw", args.draw), ("--map", args.map)):
+        if path is not None:
+            plotting.check_figure_path(path, option)
+    with Outputs(args.force) as outputs:
+        drawing = None if args.draw is None else outputs.file(args.draw)
+        workspace = None if args.map is None else outputs.file(args.map)
+        config = load(args)
+        lines, joints = _describe(config)
+        if drawing is not None:
+            pose = np.asarray(config.initial_pose)
+            plotting.save_robot_drawing(drawing, joints, pose, title=Path(config.source).name)
+        if workspace is not None:
+            geometry, phi = config.params.geometry, float(config.initial_pose[2])
+            xs, ys, values = workspace_map(geometry, phi, args.measure, args.grid)
+            plotting.save_workspace_map(
+                workspace,
+                xs,
+                ys,
+                values,
+                geometry.base,
+                args.measure,
+                title=f"{args.measure} at phi = {phi:.3g} rad",
+            )
+    print("\n".join(lines))
     for path in (args.draw, args.map):
         if path is not None:
-            check_output_path(path, args.force)
-    config = load(args)
+            print(f"wrote {path}")
+    return 0
+
+
+def _describe(config) -> tuple[list[str], object]:
+    """The lines `rrr3jax kinematics` prints of a config's robot at its initial pose, and
+    its joint positions (`rrr3jax.kinematics.joint_positions`)."""
+    from rrr3jax import kinematics as k
+
     geometry = config.params.geometry
     pose = np.asarray(config.initial_pose)
     ik = k.inverse_kinematics(geometry, pose)
@@ -69,20 +103,4 @@ def run(args) -> int:
         f"Jq (diagonal) [m]: {_fmt(k.jacobian_q_diagonal(geometry, pose, theta))}",
     ]
     lines += [f"{name}: {float(value):.6g}" for name, value in measures._asdict().items()]
-    print("\n".join(lines))
-    if args.draw is not None:
-        plotting.save_robot_drawing(args.draw, joints, pose, title=Path(config.source).name)
-        print(f"wrote {args.draw}")
-    if args.map is not None:
-        xs, ys, values = workspace_map(geometry, float(pose[2]), args.measure, args.grid)
-        plotting.save_workspace_map(
-            args.map,
-            xs,
-            ys,
-            values,
-            geometry.base,
-            args.measure,
-            title=f"{args.measure} at phi = {pose[2]:.3g} rad",
-        )
-        print(f"wrote {args.map}")
-    return 0
+    return lines, joints

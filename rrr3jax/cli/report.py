@@ -4,12 +4,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from rrr3jax.cli.common import number
+
 
 def add_selection_arguments(parser) -> None:
     """Adds `--element K` / `--grid` (which trajectories of a batched result to show) to
     an `argparse.ArgumentParser`."""
     choice = parser.add_mutually_exclusive_group()
-    choice.add_argument("--element", type=int, metavar="K", help="element K of a batched result")
+    choice.add_argument(
+        "--element", type=number(0, integer=True), metavar="K", help="element K of a batched result"
+    )
     choice.add_argument(
         "--grid", action="store_true", help="up to 16 elements of a batched result together"
     )
@@ -25,19 +29,14 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Runs `rrr3jax report` on the parsed `args`; returns the exit status (0)."""
-    from rrr3jax.cli.common import output_folder
+    from rrr3jax.io.files import Outputs
     from rrr3jax.viz.report import choose_elements, load_result, write_report
 
-    if not args.out.parent.is_dir():
-        raise ValueError(
-            f"{args.out}: the folder {args.out.parent} does not exist; create it first"
-        )
-    if args.out.exists() and not args.out.is_dir():
-        raise ValueError(f"{args.out} exists and is not a folder; give a folder for --out")
-    result = load_result(args.result)
-    elements = choose_elements(result, args.element, args.grid)
-    folder = output_folder(args.out, args.force)
-    paths = write_report(folder, result, elements)
+    with Outputs(args.force) as outputs:
+        folder = outputs.folder(args.out)
+        result = load_result(args.result)
+        elements = choose_elements(result, args.element, args.grid)
+        paths = write_report(folder, result, elements)
     shown = f" (elements {', '.join(map(str, elements))})" if result.batch_size else ""
-    print(f"wrote {len(paths)} files to {folder}{shown}: {', '.join(p.name for p in paths)}")
+    print(f"wrote {len(paths)} files to {args.out}{shown}: {', '.join(p.name for p in paths)}")
     return 0

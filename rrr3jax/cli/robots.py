@@ -30,7 +30,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     """Runs `rrr3jax robots` on the parsed `args`; returns the exit status (0)."""
     from rrr3jax import robots
-    from rrr3jax.io.results import check_output_path
+    from rrr3jax.io.files import atomic_write, check_output_path
 
     if args.name is None:
         if args.out is not None:
@@ -46,6 +46,6 @@ def run(args) -> int:
         print(text, end="")
         return 0
     check_output_path(args.out, args.force)
-    args.out.write_text(text)
+    atomic_write(args.out, lambda tmp: Path(tmp).write_text(text), overwrite=args.force)
     print(f"wrote {args.out} (packaged robot {args.name}); pass it as CONFIG to any command")
     return 0

@@ -32,60 +32,50 @@ def run(args) -> int:
     """Runs `rrr3jax simulate` on the parsed `args`; returns the exit status (0)."""
     import jax
 
-    from rrr3jax.cli.common import output_folder
     from rrr3jax.dynamics.base import STATUS_NAMES
-    from rrr3jax.io.results import check_output_path, save_csv, save_npz, trajectory_arrays
+    from rrr3jax.io.files import Outputs, refuse_same_paths
+    from rrr3jax.io.results import save_csv, save_npz, trajectory_arrays
     from rrr3jax.robots.config import config_to_dict
     from rrr3jax.simulation import Simulation, simulate
     from rrr3jax.simulation.events import find_events
     from rrr3jax.viz import plotting
 
-    check_output_path(args.out, args.force)
-    if args.csv is not None:
-        check_output_path(args.csv, args.force)
-        if args.csv.resolve() == args.out.resolve():
-            raise ValueError(f"--csv {args.csv} is the --out file too; give two paths")
-    if args.plot is not None:  # checked before anything is written
-        if not args.plot.parent.is_dir():
-            raise ValueError(
-                f"{args.plot}: the folder {args.plot.parent} does not exist; create it first"
-            )
-        if args.plot.exists() and not args.plot.is_dir():
-            raise ValueError(f"{args.plot} exists and is not a folder; give a folder for --plot")
-        if args.plot.is_dir() and any(args.plot.iterdir()) and not args.force:
-            raise ValueError(f"{args.plot} exists and is not empty; pass --force to write into it")
-    config = load(args)
-    sim = Simulation.from_config(config, dtype_of(args))
-    start = time.perf_counter()
-    trajectory = jax.block_until_ready(simulate(sim))
-    elapsed = time.perf_counter() - start
-    arrays = trajectory_arrays(trajectory)
-    status = int(arrays["status"][-1])
-    stopped = np.flatnonzero(arrays["status"] != 0)
-    metadata = dict(
-        config=config_to_dict(config),
-        source=str(config.source),
-        model=config.model.kind,
-        formulation=config.model.formulation,
-        status=status,
-        status_name=STATUS_NAMES.get(status, "unknown"),
-        dtype=dtype_name(args),
-    )
-    save_npz(args.out, trajectory, json.loads(json.dumps(metadata, default=str)))
-    if args.csv is not None:
-        save_csv(args.csv, arrays)
-    if args.plot is not None:
-        folder = output_folder(args.plot, args.force)
-        desired = jax.jit(jax.vmap(lambda t: sim.reference.joints(sim.params, t).value))
-        target = np.asarray(desired(arrays["t"]))  # (N, 3): trajectories move
-        plotting.save_response_figures(
-            folder,
-            arrays["t"],
-            arrays["theta"],
-            target - arrays["theta"],
-            arrays["tau"],
-            arrays["platform_wrench"],
+    refuse_same_paths(out=args.out, csv=args.csv, plot=args.plot)
+    with Outputs(args.force) as outputs:  # every output checked now, in place at the end
+        npz = outputs.file(args.out)
+        table = None if args.csv is None else outputs.file(args.csv)
+        figures = None if args.plot is None else outputs.folder(args.plot)
+        config = load(args)
+        sim = Simulation.from_config(config, dtype_of(args))
+        start = time.perf_counter()
+        trajectory = jax.block_until_ready(simulate(sim))
+        elapsed = time.perf_counter() - start
+        arrays = trajectory_arrays(trajectory)
+        status = int(arrays["status"][-1])
+        metadata = dict(
+            config=config_to_dict(config),
+            source=str(config.source),
+            model=config.model.kind,
+            formulation=config.model.formulation,
+            status=status,
+            status_name=STATUS_NAMES.get(status, "unknown"),
+            dtype=dtype_name(args),
         )
+        save_npz(npz, trajectory, json.loads(json.dumps(metadata, default=str)))
+        if table is not None:
+            save_csv(table, arrays)
+        if figures is not None:
+            desired = jax.jit(jax.vmap(lambda t: sim.reference.joints(sim.params, t).value))
+            target = np.asarray(desired(arrays["t"]))  # (N, 3): trajectories move
+            plotting.save_response_figures(
+                figures,
+                arrays["t"],
+                arrays["theta"],
+                target - arrays["theta"],
+                arrays["tau"],
+                arrays["platform_wrench"],
+            )
+    stopped = np.flatnonzero(arrays["status"] != 0)
     formulation = f", {config.model.formulation}" if config.model.kind == "full" else ""
     print(
         f"simulated {arrays['t'][-1]:g} s ({sim.num_steps} steps, {config.model.kind} model"

@@ -20,9 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from rrr3jax.cli.common import add_config_argument, dtype_of, load
+from rrr3jax.cli.common import add_config_argument, dtype_of, load, number
 from rrr3jax.cli.progress import add_quiet_argument
 
+MAX_AXIS = 10**7
+"""The most values one `--grid` axis may have (80 MB of float64)."""
 _MAXIMIZED = ("min_type_i_margin", "min_type_ii_margin")
 _FOLDER_MESSAGES = {  # for each `rrr3jax.sweeps.store.FolderError.reason`
     "no_manifest": "{folder}: no sweep.json to resume; run without --resume",
@@ -64,12 +66,12 @@ def add_arguments(parser) -> None:
     )
     parser.add_argument(
         "--chunk-size",
-        type=int,
+        type=number(1, integer=True),
         help="elements per compiled call (default: as many as --memory-limit allows)",
     )
     parser.add_argument(
         "--memory-limit",
-        type=float,
+        type=number(0, strict=True),
         metavar="MIB",
         help="memory a chunk may use per device [MiB] (default: half the accelerator's, "
         "or a quarter of the host's)",
@@ -78,13 +80,18 @@ def add_arguments(parser) -> None:
         "--keep", default="", metavar="FIELDS", help="trajectory fields to keep, e.g. theta,tau"
     )
     parser.add_argument(
-        "--keep-every", type=int, default=1, help="keep every n-th sample of --keep (default 1)"
+        "--keep-every",
+        type=number(1, integer=True),
+        default=1,
+        help="keep every n-th sample of --keep (default 1)",
     )
     parser.add_argument("--resume", action="store_true", help="continue the sweep in DIR")
     parser.add_argument("--force", action="store_true", help="write into a non-empty DIR")
     parser.add_argument("--coordinator", metavar="HOST:PORT", help="jax.distributed coordinator")
-    parser.add_argument("--num-processes", type=int, help="processes of a distributed sweep")
-    parser.add_argument("--process-id", type=int, help="this process's index")
+    parser.add_argument(
+        "--num-processes", type=number(1, integer=True), help="processes of a distributed sweep"
+    )
+    parser.add_argument("--process-id", type=number(0, integer=True), help="this process's index")
     add_quiet_argument(parser)
 
 
@@ -111,6 +118,11 @@ def parse_axis(text: str) -> tuple[str, np.ndarray]:
         raise ValueError(f"--grid {text!r}: {usage}") from None
     if count < 1:
         raise ValueError(f"--grid {text!r}: empty grid (count {count}); give a count >= 1")
+    if count > MAX_AXIS:
+        raise ValueError(
+            f"--grid {text!r}: {count} values on one axis, more than {MAX_AXIS:,}; "
+            "give fewer, or split the sweep"
+        )
     if not (np.isfinite(start) and np.isfinite(stop)):
         raise ValueError(f"--grid {text!r}: start and stop must be finite numbers")
     if scale == "lin":

@@ -11,14 +11,26 @@ and terms before and after, the history), `DIR/loss_history.png` and
 
 from __future__ import annotations
 
+import argparse
 import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-from rrr3jax.cli.common import add_config_argument, dtype_of, load
+from rrr3jax.cli.common import add_config_argument, dtype_of, load, number
 from rrr3jax.cli.progress import add_quiet_argument
+
+positive = number(0, strict=True)
+
+
+def fraction(text: str) -> float:
+    """An argparse `type`: a number in (0, 1)."""
+    value = positive(text)
+    if value >= 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a fraction between 0 and 1")
+    return value
+
 
 WEIGHTS = ("ise", "itae", "effort", "overshoot", "torque_limit", "settling", "status")
 """The loss terms of `rrr3jax.tuning.losses` a weight can be given to (`--ise W`, ...)."""
@@ -51,41 +63,44 @@ def add_arguments(parser) -> None:
         help="reverse mode, or one forward-mode derivative per variable (few variables)",
     )
     parser.add_argument(
-        "--iterations", type=int, default=50, help="optimizer iterations at most (default 50)"
+        "--iterations",
+        type=number(1, integer=True),
+        default=50,
+        help="optimizer iterations at most (default 50)",
     )
     parser.add_argument(
-        "--learning-rate", type=float, default=0.05, help="Adam's step size (default 0.05)"
+        "--learning-rate", type=positive, default=0.05, help="Adam's step size (default 0.05)"
     )
     group = parser.add_argument_group("loss weights (default: --ise 1 --status 10, others 0)")
     for name in WEIGHTS:
         group.add_argument(
-            f"--{name.replace('_', '-')}", type=float, metavar="W", help=WEIGHT_HELP[name]
+            f"--{name.replace('_', '-')}", type=number(0), metavar="W", help=WEIGHT_HELP[name]
         )
     parser.add_argument(
         "--error-scale",
-        type=float,
+        type=positive,
         metavar="RAD",
         help="error counted as 1 (default: the step of the set point, else 0.01 rad)",
     )
     parser.add_argument(
         "--torque-scale",
-        type=float,
+        type=positive,
         default=1.0,
         metavar="NM",
         help="torque counted as 1 in the effort and torque-limit terms [N m] (default 1)",
     )
     parser.add_argument(
-        "--settling-target", type=float, metavar="S", help="settling time to match [s]"
+        "--settling-target", type=positive, metavar="S", help="settling time to match [s]"
     )
     parser.add_argument(
         "--band",
-        type=float,
+        type=fraction,
         default=0.02,
         help="settling band, a fraction of the step (default 0.02)",
     )
     parser.add_argument(
         "--limit",
-        type=float,
+        type=positive,
         default=float("inf"),
         metavar="NM",
         help="soft torque limit of --torque-limit [N m] (default: none)",
@@ -151,9 +166,20 @@ def _json_safe(value):
 
 def run(args) -> int:
     """Runs `rrr3jax tune` on the parsed `args`; returns the exit status (0)."""
+    from rrr3jax.io.files import Outputs
+
+    with Outputs(args.force) as outputs:  # checked now, in place when tuning has finished
+        gains = _tune_into(outputs.folder(args.out), args)
+    print(f"tuned {gains}; wrote {args.out}/result.json, loss_history.png, "
+          "response_before_after.png")  # fmt: skip
+    return 0
+
+
+def _tune_into(folder: Path, args) -> str:
+    """Tunes as `args` say, writes the outputs into `folder`; returns the tuned gains as
+    text."""
     import jax
 
-    from rrr3jax.cli.common import output_folder
     from rrr3jax.cli.progress import note, progress_bar
     from rrr3jax.simulation import Simulation
     from rrr3jax.simulation.metrics import response_metrics
@@ -161,14 +187,6 @@ def run(args) -> int:
     from rrr3jax.tuning.losses import reference_angles
     from rrr3jax.viz.studies import save_before_after, save_loss_history
 
-    if not args.out.parent.is_dir():
-        raise ValueError(
-            f"{args.out}: the folder {args.out.parent} does not exist; create it first"
-        )
-    if args.out.exists() and any(args.out.iterdir()) and not args.force:
-        raise ValueError(f"{args.out} exists and is not empty; pass --force to write into it")
-    if args.iterations < 1:
-        raise ValueError(f"--iterations {args.iterations}: give at least 1")
     config = load(args)
     kind = config.controller.kind
     if kind == "none":
@@ -210,7 +228,6 @@ def run(args) -> int:
         f"{len(result.history)} iterations, {result.evaluations} evaluations "
         f"({result.compile_seconds:.1f} s compile, {result.run_seconds:.1f} s run)"
     )
-    folder = output_folder(args.out, args.force)
     start = time.perf_counter()
     responses, summaries = {}, {}
     for name, simulation in (("before", sim), ("after", result.simulation)):
@@ -264,9 +281,8 @@ def run(args) -> int:
         history=result.history,
     )
     (folder / "result.json").write_text(json.dumps(_json_safe(document), indent=2) + "\n")
-    print(
-        f"tuned kp {np.round(np.asarray(result.gains.kp), 6).tolist()}, kd "
-        f"{np.round(np.asarray(result.gains.kd), 6).tolist()}; wrote {folder}/result.json, "
-        f"loss_history.png, response_before_after.png ({time.perf_counter() - start:.1f} s)"
+    return (
+        f"kp {np.round(np.asarray(result.gains.kp), 6).tolist()}, kd "
+        f"{np.round(np.asarray(result.gains.kd), 6).tolist()} (outputs in "
+        f"{time.perf_counter() - start:.1f} s)"
     )
-    return 0

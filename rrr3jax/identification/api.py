@@ -185,6 +185,16 @@ def _check_torques(data: Measurements, options: IdentifyOptions) -> None:
         )
 
 
+def _check_segment(data: Measurements, options: IdentifyOptions) -> None:
+    interval = float(np.median(np.diff(data.t)))
+    if "output_error" in options.estimators and options.segment_duration < interval:
+        raise DataError(
+            f"segment_duration = {options.segment_duration:g} s is shorter than the data's "
+            f"sample interval {interval:g} s; give at least {interval:g} s (the output error "
+            "simulates segments of whole sample intervals)"
+        )
+
+
 def _least_squares_estimate(setup: _Setup, lsq: LeastSquares, t0: float) -> Estimate:
     tau = setup.samples.tau
     weight = setup.weights.tau
@@ -228,7 +238,7 @@ def _output_error_estimate(
     sim, options, param, given = setup.sim, setup.options, setup.param, setup.given
     dtype = sim.params.gravity.dtype
     t = setup.data.t
-    segment = max(1, round(options.segment_duration / float(np.median(np.diff(t)))))
+    segment = round(options.segment_duration / float(np.median(np.diff(t))))  # >= 1
     settings = output_error.Options(
         segment, options.substeps, options.control, options.replay_controller
     )
@@ -259,6 +269,7 @@ def _prepare(sim: Simulation, data: Measurements, options: IdentifyOptions) -> _
     """Validates the data and builds what the estimators share (raising before any runs)."""
     data = validate_measurements(data)
     _check_torques(data, options)
+    _check_segment(data, options)
     model, prior = sim.model, sim.params
     if "least_squares" in options.estimators:
         linear_names(model)  # raises where the model is not linear in its parameters

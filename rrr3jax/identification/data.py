@@ -23,6 +23,9 @@ import numpy as np
 from rrr3jax.io.results import COLUMNS, write_csv
 
 MIN_SAMPLES = 10
+MAX_MAGNITUDE = 1e12
+"""The largest magnitude a measured value may have, in SI units: beyond any time [s],
+angle [rad], rate or torque [N m] of a robot, and far from where squares overflow."""
 GROUPS = {name: COLUMNS[name] for name in ("theta", "theta_rate", "theta_accel", "tau")}
 """The measured fields and their CSV columns (`rrr3jax.io.results.COLUMNS`)."""
 _UNMEASURED = ("pose", "pose_rate", "platform_wrench", "working_modes")
@@ -98,9 +101,9 @@ def validate_measurements(data: Measurements) -> Measurements:
       data: the trajectory, arrays of any float type.
 
     Raises:
-      DataError: naming the sample and column of the first problem: a wrong shape,
-        a value that is not a finite number, times that do not increase strictly
-        (unsorted or repeated), or fewer than `MIN_SAMPLES` samples.
+      DataError: naming the sample and column of the first problem: a wrong shape, a
+        value that is not a finite number or beyond `MAX_MAGNITUDE`, times that do not
+        increase strictly (unsorted or repeated), or fewer than `MIN_SAMPLES` samples.
     """
     t = np.asarray(data.t, float)
     if t.ndim != 1:
@@ -125,14 +128,18 @@ def validate_measurements(data: Measurements) -> Measurements:
         if value is None:
             continue
         table = value.reshape(t.shape[0], -1)
-        bad = ~np.isfinite(table)
+        bad = ~(np.abs(table) <= MAX_MAGNITUDE)  # NaN too
         if np.any(bad):
             index = int(np.argmax(bad.any(1)))
             k = int(np.argmax(bad[index]))
             column = name if value.ndim == 1 else GROUPS[name][k]
-            raise DataError(
-                f"{float(table[index, k])} is not a finite number", index, f"column {column}"
+            number = float(table[index, k])
+            problem = (
+                f"{number} is not a finite number"
+                if not np.isfinite(number)
+                else f"{number:g} is beyond {MAX_MAGNITUDE:g}; give SI units (s, rad, N m)"
             )
+            raise DataError(problem, index, f"column {column}")
     steps = np.diff(t)
     if np.any(steps <= 0):
         index = int(np.argmax(steps <= 0)) + 1

@@ -11,8 +11,7 @@ from __future__ import annotations
 import copy
 import csv
 import json
-import os
-import tempfile
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import numpy as np
 
 from rrr3jax.algebra.phase import Phase
 from rrr3jax.dynamics.paper import PaperModel
+from rrr3jax.io.files import atomic_write
 from rrr3jax.robots.config import Config, ConfigError, config_from_dict
 from rrr3jax.simulation import Trajectory
 
@@ -38,74 +38,6 @@ COLUMNS = {
 }
 """The CSV columns of every (3,)-valued field: one table of names for the trajectories
 `save_csv` writes and the measurements `rrr3jax.identification` reads and writes."""
-
-
-def refuse_non_regular(path: str | Path) -> None:
-    """Raises `ValueError` where `path` exists and is not a regular file (a folder, a
-    device such as /dev/null, a pipe, a symbolic link): a write replaces regular files
-    only, `--force` or not."""
-    path = Path(path)
-    if path.is_symlink():
-        what = "a symbolic link"
-    elif path.is_dir():
-        what = "a folder"
-    elif path.exists() and not path.is_file():
-        what = "not a regular file"
-    else:
-        return
-    raise ValueError(
-        f"{path} exists and is {what}; rrr3jax replaces only regular files: give another path"
-    )
-
-
-def check_output_path(path: str | Path, force: bool) -> Path:
-    """`path` as a `Path`, checked before anything is computed for it.
-
-    Raises:
-      ValueError: if `path` exists (without `force`, or as anything but a regular file)
-        or its folder does not.
-    """
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise ValueError(f"{path}: the folder {path.parent} does not exist; create it first")
-    refuse_non_regular(path)
-    if path.exists() and not force:
-        raise ValueError(f"{path} exists; pass --force to overwrite it")
-    return path
-
-
-def atomic_write(path: str | Path, write) -> None:
-    """Runs `write(tmp)` on a new file beside `path` (with its suffix), then renames it
-    over `path`: a reader never sees half a file. The file gets the mode of a new file
-    (0644 under the usual umask), not mkstemp's 0600.
-
-    Raises:
-      ValueError: where `path` exists and is not a regular file (`refuse_non_regular`);
-        nothing is written then.
-    """
-    path = Path(path)
-    refuse_non_regular(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def remove_temporaries(path: str | Path) -> None:
-    """Removes the temporary files `atomic_write` leaves beside `path` when a process is
-    killed while writing it (`.<stem>.<random><suffix>`). The name of `path` may hold
-    glob wildcards (`chunks/chunk_*.npz`); only regular files are removed."""
-    path = Path(path)
-    for left in path.parent.glob(f".{path.stem}.*{path.suffix}"):
-        if left.is_file() and not left.is_symlink():
-            left.unlink()
 
 
 def trajectory_arrays(trajectory: Trajectory) -> dict[str, np.ndarray]:
@@ -144,23 +76,21 @@ def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
       ValueError: if the file is not one `save_npz` wrote (or lacks a field).
     """
     path = Path(path)
-    try:
-        data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as error:
-        raise ValueError(f"{path}: not a readable npz file ({error})") from None
-    if not isinstance(data, np.lib.npyio.NpzFile):
-        raise ValueError(f"{path}: an .npy array, not an rrr3jax result (.npz)")
-    if "metadata" not in data.files:
+    arrays = _read_npz(path)
+    if "metadata" not in arrays:
         raise ValueError(
             f"{path}: not an rrr3jax result (no metadata); make it with rrr3jax simulate"
         )
-    meta = json.loads(str(data["metadata"]))
-    if meta.get("format") != FORMAT:
-        raise ValueError(f"{path}: not an rrr3jax trajectory (format {meta.get('format')!r})")
-    missing = [n for n in Trajectory._fields if n != "final_state" and n not in data.files]
+    try:
+        meta = json.loads(str(arrays.pop("metadata")))
+    except ValueError as error:
+        raise ValueError(f"{path}: its metadata is not JSON ({error})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        found = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
+        raise ValueError(f"{path}: not an rrr3jax trajectory (format {found!r})")
+    missing = [n for n in Trajectory._fields if n != "final_state" and n not in arrays]
     if missing:
         raise ValueError(f"{path}: missing fields {', '.join(missing)}")
-    arrays = {name: data[name] for name in data.files if name != "metadata"}
     version = meta.get("format_version", 1)
     if not isinstance(version, int) or version > FORMAT_VERSION:
         raise ValueError(
@@ -170,6 +100,23 @@ def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     if version == 1:
         arrays, meta = _from_version_1(arrays, meta, path)
     return arrays, meta
+
+
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    """Every array of the npz file `path`, read now (a damaged member fails here).
+
+    Raises:
+      ValueError: the file cannot be read, is no npz file, or is damaged.
+    """
+    try:
+        data = np.load(path, allow_pickle=False)
+        if isinstance(data, np.lib.npyio.NpzFile):
+            with data:
+                return {name: data[name] for name in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
+        reason = error.strerror if isinstance(error, OSError) and error.strerror else error
+        raise ValueError(f"{path}: not a readable npz file ({reason})") from None
+    raise ValueError(f"{path}: an .npy array, not an rrr3jax result (.npz)")
 
 
 def config_of(metadata: dict, path: str | Path) -> Config:

@@ -153,10 +153,25 @@ def _numbers(value) -> np.ndarray | None:
             return all(ok(x) for x in v)
         return isinstance(v, (int, float)) and not isinstance(v, bool)
 
+    if not ok(value):
+        return None
     try:
-        return np.asarray(value) if ok(value) else None
+        array = np.asarray(value)
     except ValueError:  # ragged lists
         return None
+    if array.dtype == object:  # an integer beyond int64: as a float, inf beyond float64
+        array = np.asarray(_floats(value), float)
+    return array
+
+
+def _floats(value):
+    """Nested lists of Python numbers as floats, inf where an integer exceeds float64."""
+    if isinstance(value, (list, tuple)):
+        return [_floats(v) for v in value]
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
 
 
 def _parse_value(value, spec: _Key, key: str, base_dir: Path):
@@ -188,7 +203,11 @@ def _parse_value(value, spec: _Key, key: str, base_dir: Path):
             raise ConfigError(f"{key}: expected {desc}, got {value!r}; write 1 or -1 per chain")
         return array.copy()
     if not np.all(np.isfinite(array)):
-        raise ConfigError(f"{key}: expected {desc}, got {value!r}; replace nan/inf by numbers")
+        shown = repr(value) if len(repr(value)) <= 60 else f"{repr(value)[:40]}... (beyond float64)"
+        raise ConfigError(
+            f"{key}: expected {desc}, got {shown}; replace nan/inf (or a number too large) "
+            "by a finite number"
+        )
     if spec.low is not None and np.any(array <= spec.low if spec.strict else array < spec.low):
         op = ">" if spec.strict else ">="
         raise ConfigError(
@@ -235,6 +254,37 @@ def _parse_table(data, fields: dict[str, _Key], prefix: str, base_dir: Path) -> 
         value = data[name] if given else spec.default if applies else None
         values[name] = None if value is None else _parse_value(value, spec, key, base_dir)
     return values
+
+
+PARAM_KEYS = {
+    "geometry.proximal_length": "geometry.proximal",
+    "geometry.distal_length": "geometry.distal",
+    "geometry.working_modes": "geometry.working_modes",
+    **{f"inertia.{name}": f"inertia.{name}" for name in _SECTIONS["inertia"]},
+}
+"""The leaves of `RobotParams` (dotted paths) that follow a config key's rule, and the key."""
+
+
+def violations(key: str, values) -> tuple[np.ndarray, str] | None:
+    """Which rows of `values` (n, ...) break the rule of the config key `key`.
+
+    Args:
+      key: a dotted config key with numbers (`inertia.platform_mass`).
+      values: (n, ...) values, one row per element.
+
+    Returns:
+      `(bad, rule)`: (n,) bool, True where a row breaks the rule, and the rule in words
+      (`"> 0"`, `"1 or -1"`); None for a key without a rule beyond being a finite number.
+    """
+    section, _, name = key.partition(".")
+    spec = _SECTIONS[section][name]
+    flat = np.asarray(values, float).reshape(len(values), -1)
+    if spec.kind == "sign":
+        return np.any(np.abs(flat) != 1, axis=1), "1 or -1"
+    if spec.low is None:
+        return None
+    bad = flat <= spec.low if spec.strict else flat < spec.low
+    return np.any(bad, axis=1), f"{'>' if spec.strict else '>='} {spec.low:g}"
 
 
 def parse_document(data, base_dir: Path) -> dict:

@@ -19,7 +19,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 
@@ -125,8 +127,9 @@ def make_params(
 ) -> RobotParams:
     """Builds `RobotParams` from Python numbers or arrays.
 
-    Link inertias default to uniform rods (`m L^2 / 12` about the centre of
-    mass). Values are not validated here (`rrr3jax.robots.config` is the checked route).
+    Link inertias default to uniform rods (`m L^2 / 12` about the centre of mass).
+    Values are checked by the rules of the config keys they correspond to
+    (`check_params`) unless they are traced (inside `jax.jit` or `jax.vmap`).
 
     Args:
       base: (3, 2) base joints `A_i` [m].
@@ -146,6 +149,10 @@ def make_params(
 
     Returns:
       The `RobotParams`, every leaf an array of `dtype`.
+
+    Raises:
+      ValueError: a value that is not finite or breaks its config key's rule (a length
+        that is not positive, a negative mass, an elbow sign other than 1 or -1).
 
     Examples:
       >>> from rrr3jax.robots.params import make_params
@@ -191,7 +198,50 @@ def make_params(
         platform_inertia=arr(platform_inertia),
         joint_damping=arr(joint_damping),
     )
-    return RobotParams(geometry=geometry, inertia=inertia, gravity=arr(gravity))
+    params = RobotParams(geometry=geometry, inertia=inertia, gravity=arr(gravity))
+    check_params(params)
+    return params
+
+
+def check_params(params: RobotParams, rules: bool = True) -> None:
+    """Raises `ValueError` for the first leaf of `params` that is not finite or, with
+    `rules`, breaks the rule of its config key (`rrr3jax.robots.config_schema.PARAM_KEYS`);
+    only concrete leaves are checked (`is_concrete`).
+    """
+    from rrr3jax.robots.config_schema import PARAM_KEYS, violations
+
+    concrete = {path: leaf for path, leaf in _dotted_leaves(params) if is_concrete(leaf)}
+    for path, value in jax.device_get(concrete).items():  # one transfer for all
+        value = np.asarray(value)
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"{path} = {value.tolist()}: give finite numbers")
+        found = violations(PARAM_KEYS[path], value[None]) if rules and path in PARAM_KEYS else None
+        if found is not None and found[0][0]:
+            raise ValueError(
+                f"{path} = {value.tolist()}: make every value {found[1]} (as "
+                f"{PARAM_KEYS[path]} in a config)"
+            )
+
+
+def is_concrete(value) -> bool:
+    """Whether `value` is an array whose values can be checked: not traced (inside
+    `jax.jit`, `jax.vmap` or a derivative), and not the axis spec of a `vmap`."""
+    if isinstance(value, np.ndarray):
+        return True
+    return (
+        isinstance(value, jax.Array)
+        and not isinstance(value, jax.core.Tracer)
+        and value.is_fully_addressable  # a global array of several processes is not
+    )
+
+
+def _dotted_leaves(params: RobotParams):
+    """`(dotted path, leaf)` of every leaf: `geometry.base`, ..., `gravity`."""
+    for group in (params.geometry, params.inertia):
+        prefix = "geometry" if group is params.geometry else "inertia"
+        for name, leaf in group._asdict().items():
+            yield f"{prefix}.{name}", leaf
+    yield "gravity", params.gravity
 
 
 def with_working_modes(params: RobotParams, working_modes) -> RobotParams:

@@ -18,10 +18,12 @@ Examples:
 from __future__ import annotations
 
 import dataclasses
+import threading
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from rrr3jax import integrators
@@ -29,10 +31,39 @@ from rrr3jax.controllers.base import Controller, Gains
 from rrr3jax.controllers.references import Reference
 from rrr3jax.dynamics.base import Model
 from rrr3jax.robots.config import Config
-from rrr3jax.robots.params import RobotParams
+from rrr3jax.robots.params import RobotParams, check_params, is_concrete
 from rrr3jax.simulation import _config
 
 CONTROL_MODES = ("continuous", "sampled")
+
+
+_RULES = {  # field, its part, what the values must be, and a test of them
+    ("gains", "kp"): ("finite numbers", np.isfinite),
+    ("gains", "kd"): ("finite numbers", np.isfinite),
+    ("actuation", "torque_limit"): ("> 0 (inf for none)", lambda v: v > 0),
+    ("actuation", "noise_std"): ("finite numbers >= 0", lambda v: np.isfinite(v) & (v >= 0)),
+}
+
+
+_CHECKED = threading.local()  # `fields`: those `Simulation.replace` is changing, else None
+
+
+def _check_values(sim: Simulation) -> None:
+    """Raises `ValueError` for a concrete leaf of `sim` out of its range (see `Simulation`)."""
+    changed = getattr(_CHECKED, "fields", None)
+    fields = set(changed) if changed is not None else {"params", "dt", "gains", "actuation"}
+    if "params" in fields:
+        check_params(sim.params, rules=False)  # a derivative by differences may cross a bound
+    if "dt" in fields and is_concrete(sim.dt):
+        dt = np.asarray(sim.dt)  # NumPy: under a trace, a jnp comparison would be traced
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt = {dt}: give a positive time step [s]")
+    for (field, part), (rule, ok) in _RULES.items():
+        if field not in fields:
+            continue
+        value = getattr(getattr(sim, field), part, None)
+        if is_concrete(value) and not np.all(ok(np.asarray(value))):
+            raise ValueError(f"{field}.{part} = {np.asarray(value).tolist()}: give {rule}")
 
 
 class Actuation(NamedTuple):
@@ -111,7 +142,12 @@ class Simulation:
 
     Raises:
       ValueError: for an unknown integrator or control mode, a `num_steps` that is
-        not a positive multiple of `save_every`, or a `stage_loop` not a bool or None.
+        not a positive multiple of `save_every`, a `stage_loop` not a bool or None, or
+        a concrete (untraced) value out of its range: a robot parameter or a gain that
+        is not finite, a `dt` that is not a positive number, a torque limit not > 0
+        (`inf` for none), a negative or non-finite noise level. (Bounds that a
+        derivative by finite differences may cross, a gain or a mass below zero, are
+        the config's, `rrr3jax.robots.params.make_params`' and the sweeps'.)
     """
 
     model: Model
@@ -140,6 +176,7 @@ class Simulation:
             )
         if self.stage_loop not in (None, True, False):
             raise ValueError(f"stage_loop={self.stage_loop!r}: give True, False or None")
+        _check_values(self)
         steps, every = self.num_steps, self.save_every
         if not (isinstance(steps, int) and isinstance(every, int)) or (
             steps < 1 or every < 1 or steps % every
@@ -160,8 +197,13 @@ class Simulation:
         return self.num_steps * self.dt
 
     def replace(self, **changes) -> Simulation:
-        """A copy with some fields changed (`dataclasses.replace`)."""
-        return dataclasses.replace(self, **changes)
+        """A copy with some fields changed (`dataclasses.replace`); the values of the
+        changed fields are checked as a new `Simulation`'s are, the others were."""
+        _CHECKED.fields = tuple(changes)
+        try:
+            return dataclasses.replace(self, **changes)
+        finally:
+            _CHECKED.fields = None
 
     @classmethod
     def from_config(cls, config: Config, dtype=None) -> Simulation:

@@ -28,6 +28,7 @@ from rrr3jax.simulation import (
 from rrr3jax.simulation._leaves import needs_reference_refresh
 from rrr3jax.simulation.metrics import METRIC_NAMES, response_metrics
 from rrr3jax.sweeps.batches import Batch
+from rrr3jax.sweeps.checks import check_assembly, check_bounds
 
 WORKSPACE_FACTOR = 4
 """Peak memory of one element over the size of its saved trajectory: the scan's
@@ -247,10 +248,14 @@ def plan(sim: Simulation, batch: Batch, options: SweepOptions = SweepOptions()) 
     will run: the resolved leaves, the devices and the chunk size.
 
     Raises:
-      ValueError: an unknown leaf, a value of the wrong shape, or an element (or the
-        results) too large for the memory limit.
+      ValueError: an unknown leaf, a value of the wrong shape or out of its config key's
+        range, a robot that cannot be assembled at an element's initial pose or pose
+        set point (`rrr3jax.sweeps.checks`), or an element (or the results) too large
+        for the memory limit.
     """
     leaves = _resolved(sim, batch)
+    check_bounds(leaves, batch)
+    check_assembly(sim, leaves, batch)
     devices = tuple(jax.devices() if options.devices is None else options.devices)
     count = len(devices)
     limit = default_memory_limit(devices) if options.memory_limit is None else options.memory_limit

@@ -44,6 +44,7 @@ import dataclasses
 import hashlib
 import json
 import re
+import zipfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -52,7 +53,8 @@ import jax
 import numpy as np
 
 from rrr3jax.dynamics.paper import PaperModel
-from rrr3jax.io.results import atomic_write, remove_temporaries, write_csv
+from rrr3jax.io.files import atomic_write, check_output_folder, remove_temporaries
+from rrr3jax.io.results import write_csv
 from rrr3jax.simulation import Simulation
 from rrr3jax.sweeps._sweep import Chunk, Plan, SweepOptions, SweepResult, plan, sweep
 from rrr3jax.sweeps.batches import Batch
@@ -182,7 +184,7 @@ def _read_chunk(folder: Path, index: int, digest: str, start: int, stop: int) ->
                 k.removeprefix(prefix): data[k] for k in data.files if k.startswith(prefix)
             }
             return Chunk(index, start, stop, pick("metric."), pick("trajectory."), 0.0)
-    except (OSError, ValueError, KeyError):
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):  # damaged: redone
         return None
 
 
@@ -311,10 +313,9 @@ def _resumed_options(
 
 
 def _check_new_folder(folder: Path, force: bool) -> None:
-    if not folder.parent.is_dir():
-        raise ValueError(f"{folder}: the folder {folder.parent} does not exist; create it first")
-    if folder.exists() and any(folder.iterdir()) and not force:
+    if folder.is_dir() and any(folder.iterdir()) and not force:
         raise FolderError(folder, "not_empty")
+    check_output_folder(folder, force=True)
 
 
 def prepare(
@@ -351,6 +352,7 @@ def prepare(
         )
     identity = identity_of(sim, batch, options) if identity is None else identity
     if resume:
+        check_output_folder(folder, force=True)
         options = _resumed_options(folder, sim, options, identity)
     setup = plan(sim, batch, options)
     finished = {}

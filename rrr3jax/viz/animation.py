@@ -25,7 +25,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Polygon
 from PIL import Image
 
-from rrr3jax.io.results import atomic_write
+from rrr3jax.io.files import atomic_write
 from rrr3jax.kinematics import joint_positions
 from rrr3jax.simulation.events import find_events
 from rrr3jax.viz.plotting import CHAIN_COLORS

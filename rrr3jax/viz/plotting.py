@@ -16,6 +16,25 @@ CHAIN_COLORS = ("tab:blue", "tab:orange", "tab:green")
 """Colour of chain i = 1, 2, 3 (its proximal and distal links) in every figure."""
 
 
+def check_figure_path(path: str | Path, option: str = "the figure") -> None:
+    """Raises `ValueError` unless `path` ends in a format matplotlib writes (`.png`,
+    `.pdf`, `.svg`, ...): without one, matplotlib would add `.png` to the name.
+
+    Args:
+      path: the figure file to write.
+      option: how the message names the path, e.g. `--draw`.
+    """
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = FigureCanvasBase.get_supported_filetypes()
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix not in formats:
+        raise ValueError(
+            f"{option} {path}: give a file name ending in a figure format "
+            f"({', '.join('.' + f for f in ('png', 'pdf', 'svg'))}, ...)"
+        )
+
+
 def draw_robot(ax, joints, pose=None, labels: bool = True, alpha: float = 1.0) -> None:
     """Draws base, links and platform of one configuration on `ax`.
 
