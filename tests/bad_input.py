@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import canonical_path
+from helpers import canonical_path, damage_member
 
 from rrr3jax import cli
 
@@ -77,16 +77,15 @@ def prepare(folder: Path) -> dict[str, str]:
 
 
 def damaged_npz(folder: Path, how: str) -> Path:
-    """A copy of the session's result, damaged: `truncated`, `crc` (a flipped byte in
-    an array) or `list_metadata` (metadata that is a JSON list)."""
+    """A copy of the session's result, damaged: `truncated`, `crc` (the last byte of an
+    array flipped) or `list_metadata` (metadata that is a JSON list)."""
     path = folder / f"{how}.npz"
     data = _result_bytes()
     if how == "truncated":
         path.write_bytes(data[: len(data) // 3])
     elif how == "crc":
-        damaged = bytearray(data)
-        damaged[len(data) // 2] ^= 0xFF
-        path.write_bytes(bytes(damaged))
+        path.write_bytes(data)
+        damage_member(path, "theta")
     else:
         source = folder / "source.npz"
         source.write_bytes(data)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import functools
+import struct
 import tomllib
+import zipfile
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -14,6 +16,18 @@ from rrr3jax.robots.params import RobotParams, make_params
 REPO = Path(__file__).resolve().parents[1]
 PNG = b"\x89PNG\r\n\x1a\n"
 """The first bytes of every PNG file."""
+
+
+def damage_member(path: Path, prefix: str) -> None:
+    """Flips the last byte of the data of the first member of the zip (npz) file `path`
+    whose name starts with `prefix`: its CRC no longer matches, which a full read finds."""
+    with zipfile.ZipFile(path) as archive:
+        member = next(i for i in archive.infolist() if i.filename.startswith(prefix))
+    data = bytearray(path.read_bytes())
+    start = member.header_offset + 26  # the local header's name and extra-field lengths
+    name_length, extra_length = struct.unpack("<HH", data[start : start + 4])
+    data[start + 4 + name_length + extra_length + member.compress_size - 1] ^= 0xFF
+    path.write_bytes(bytes(data))
 
 
 def canonical_path() -> Path:

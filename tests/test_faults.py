@@ -106,9 +106,17 @@ def test_racing_writers_without_force_cannot_both_win(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["r.txt"]
 
 
+CLI_WITH_INTERRUPTS = (
+    "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "from rrr3jax.cli import main; sys.exit(main(sys.argv[1:]))"
+)
+"""`python -m rrr3jax` with Ctrl-C's KeyboardInterrupt installed: a job a shell starts in
+the background (as CI may run the tests) inherits SIGINT ignored, which Python keeps."""
+
+
 def _sweep_command(folder: Path, *extra: str) -> list[str]:
     return [
-        sys.executable, "-m", "rrr3jax", "sweep", "canonical-1",
+        sys.executable, "-c", CLI_WITH_INTERRUPTS, "sweep", "canonical-1",
         "--set", "controller.kind=pd", "--set", "controller.joint_step=0.1",
         "--set", "simulation.duration=0.2", "--set", "simulation.dt=0.0001",
         "--set", "simulation.save_every=10", "--grid", "kp=1:20:24", "--chunk-size", "1",

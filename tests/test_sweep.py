@@ -16,8 +16,6 @@ import dataclasses
 import json
 import os
 import shutil
-import struct
-import zipfile
 
 import helpers
 import jax
@@ -363,14 +361,7 @@ def test_a_damaged_chunk_is_computed_again(sim, finished_folder, tmp_path):
     is computed again on resume, and the results are those of the undamaged sweep."""
     folder = tmp_path / "damaged"
     shutil.copytree(finished_folder, folder)
-    chunk = folder / "chunks" / "chunk_00001.npz"
-    with zipfile.ZipFile(chunk) as archive:
-        member = next(i for i in archive.infolist() if i.filename.startswith("metric."))
-    data = bytearray(chunk.read_bytes())
-    start = member.header_offset + 26  # the local header's name and extra-field lengths
-    name_length, extra_length = struct.unpack("<HH", data[start : start + 4])
-    data[start + 4 + name_length + extra_length + member.compress_size - 1] ^= 0xFF
-    chunk.write_bytes(bytes(data))
+    helpers.damage_member(folder / "chunks" / "chunk_00001.npz", "metric.")
     result = run_stored(sim, grid(GRID), folder, OPTIONS, resume=True)
     np.testing.assert_array_equal(result.computed, [False] * 4 + [True] * 2)
     assert (folder / "metrics.csv").read_bytes() == (finished_folder / "metrics.csv").read_bytes()
