@@ -33,7 +33,7 @@ PD = ["--set", "controller.kind=pd", "--set", "controller.joint_step=0.1", *SHOR
 
 @functools.cache
 def _result_bytes() -> bytes:
-    """A small simulate result (npz), made once per session in a folder of its own."""
+    """A small simulate result (npz), made once per test run in a folder of its own."""
     import tempfile
 
     folder = Path(tempfile.mkdtemp())
@@ -77,7 +77,7 @@ def prepare(folder: Path) -> dict[str, str]:
 
 
 def damaged_npz(folder: Path, how: str) -> Path:
-    """A copy of the session's result, damaged: `truncated`, `crc` (the last byte of an
+    """A copy of the shared result, damaged: `truncated`, `crc` (the last byte of an
     array flipped) or `list_metadata` (metadata that is a JSON list)."""
     path = folder / f"{how}.npz"
     data = _result_bytes()
@@ -114,7 +114,7 @@ def snapshot(folder: Path) -> dict[str, tuple]:
 def check_refused(folder: Path, capsys, command: str, argv: list[str], fragment: str) -> str:
     """Runs `rrr3jax COMMAND ARGV` in `folder` and checks the refusal; returns the line."""
     names = prepare(folder)
-    capsys.readouterr()  # what making the session's result printed
+    capsys.readouterr()  # what making the shared result printed
     argv = [a.format(**names) for a in argv]
     before = snapshot(folder)
     cwd = os.getcwd()

@@ -79,6 +79,11 @@ def check_output_folder(path: str | Path, force: bool) -> Path:
     return path
 
 
+def _identity(path: str | Path) -> Path:
+    """The absolute path with links resolved: two outputs with one identity are one file."""
+    return Path(path).absolute().resolve()
+
+
 def refuse_same_paths(**paths: Path | None) -> None:
     """Raises `ValueError` where two of the named output paths (`out=..., csv=...`, None
     for an option not given) are one file."""
@@ -86,7 +91,7 @@ def refuse_same_paths(**paths: Path | None) -> None:
     for name, path in paths.items():
         if path is None:
             continue
-        key = Path(path).absolute().resolve()
+        key = _identity(path)
         if key in seen:
             raise ValueError(f"--{name} {path} is the --{seen[key]} file too; give two paths")
         seen[key] = name
@@ -222,8 +227,8 @@ class Outputs:
         return tmp
 
     def _refuse_twice(self, path: Path) -> None:
-        staged = [final for _, final in self._files + self._folders]
-        if any(final.absolute().resolve() == path.absolute().resolve() for final in staged):
+        staged = {_identity(final) for _, final in self._files + self._folders}
+        if _identity(path) in staged:
             raise ValueError(f"{path} is given for two outputs; give each output its own path")
 
     def commit(self) -> None:
